@@ -17,3 +17,4 @@ endfunction()
 
 traverse_fuzzer(trajectory_fuzzer SRCS trajectory_fuzzer.cc DEPS traverse_io)
 traverse_fuzzer(pds3_label_fuzzer SRCS pds3_label_fuzzer.cc DEPS traverse_io)
+traverse_fuzzer(dt1_fuzzer SRCS dt1_fuzzer.cc DEPS traverse_io)

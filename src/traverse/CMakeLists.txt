@@ -6,8 +6,12 @@ endif()
 add_subdirectory(util)
 add_subdirectory(geometry)
 add_subdirectory(camera)
+add_subdirectory(image)
 add_subdirectory(io)
+add_subdirectory(features)
+add_subdirectory(stereo)
 add_subdirectory(odometry)
+add_subdirectory(sim)
 add_subdirectory(app)
 
 # libtraverse: every module in one link target.

@@ -4,8 +4,9 @@ traverse_module(app
     demo_command.cc
     eval_command.cc
     info_command.cc
+    simulate_command.cc
   DEPS
-    traverse_odometry
+    traverse_sim
 )
 target_compile_definitions(traverse_app PRIVATE TRAVERSE_DEFAULT_DATA_DIR="${TRAVERSE_DATA_DIR}")
 

@@ -16,6 +16,8 @@ struct CommandEntry {
 };
 
 constexpr CommandEntry kCommands[] = {
+    {"simulate", "synthetic Mars-analogue traverse with full ground truth (images, IMU, wheels, GPR, orbital)",
+     traverse::app::RunSimulate},
     {"eval", "ATE / RPE / % of distance / KITTI segment errors of a trajectory against ground truth",
      traverse::app::RunEval},
     {"info", "describe a dataset folder, PDS3 camera product or trajectory (validating it)",

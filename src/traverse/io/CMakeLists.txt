@@ -2,6 +2,9 @@ traverse_module(io
   SRCS
     csv.cc
     dataset.cc
+    devon.cc
+    geotiff.cc
+    gpr_dt1.cc
     json_file.cc
     kitti.cc
     msl.cc
@@ -11,6 +14,9 @@ traverse_module(io
     traverse_camera opencv_imgcodecs GDAL::GDAL nlohmann_json::nlohmann_json
   TESTS
     dataset_test.cc
+    devon_test.cc
+    geotiff_test.cc
+    gpr_dt1_test.cc
     kitti_test.cc
     msl_test.cc
     pds3_test.cc

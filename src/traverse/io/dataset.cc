@@ -31,8 +31,16 @@ DatasetCamera CameraFromJson(const JsonReader& j) {
   if (width <= 0 || height <= 0 || width > 100000 || height > 100000) j.Fail("width", "an image size in (0, 100000] px");
   cam.intrinsics = PinholeCamera(j.PositiveDouble("fx"), j.PositiveDouble("fy"), j.Double("cx"), j.Double("cy"),
                                  static_cast<int>(width), static_cast<int>(height), d, j.file() + ": " + j.path());
-  cam.rover_from_camera = j.Pose("rover_from_camera");
   cam.rectified = j.Bool("rectified", false);
+  const std::string mount = j.String("mount", "body");
+  if (mount == "mast") {
+    cam.on_mast = true;
+    cam.head_from_camera = j.Pose("head_from_camera");
+  } else if (mount == "body") {
+    cam.rover_from_camera = j.Pose("rover_from_camera");
+  } else {
+    j.Fail("mount", "\"body\" or \"mast\", got \"" + mount + "\"");
+  }
   return cam;
 }
 
@@ -53,8 +61,9 @@ void CheckTimesIncrease(double t, double previous, size_t row, const CsvTable& t
   }
 }
 
-std::vector<Frame> ReadFrames(const std::filesystem::path& path, bool stereo) {
+std::vector<Frame> ReadFrames(const std::filesystem::path& path, bool stereo, bool mast) {
   const CsvTable table = ReadCsv(path, {"index", "t", "left", "right"});
+  if (mast) table.RequireColumns({"mast_azimuth_rad", "mast_elevation_rad"});
   std::vector<Frame> frames;
   frames.reserve(table.num_rows());
   for (size_t r = 0; r < table.num_rows(); ++r) {
@@ -63,6 +72,10 @@ std::vector<Frame> ReadFrames(const std::filesystem::path& path, bool stereo) {
     f.t = table.Double(r, "t");
     f.left = table.String(r, "left");
     f.right = table.String(r, "right");
+    if (mast) {
+      f.mast_azimuth_rad = table.Double(r, "mast_azimuth_rad");
+      f.mast_elevation_rad = table.Double(r, "mast_elevation_rad");
+    }
     const int line = table.LineNumber(r);
     if (r > 0 && f.index <= frames.back().index) throw Error(table.source(), line, "index", "indices increasing");
     CheckTimesIncrease(f.t, r > 0 ? frames.back().t : 0.0, r, table, "t");
@@ -123,9 +136,12 @@ std::vector<GprTraceStamp> ReadGprTraces(const std::filesystem::path& path) {
   return traces;
 }
 
-std::string FormatFrames(const std::vector<Frame>& frames) {
-  std::string out = "index,t,left,right\n";
-  for (const Frame& f : frames) out += fmt::format("{},{:.9f},{},{}\n", f.index, f.t, f.left, f.right);
+std::string FormatFrames(const std::vector<Frame>& frames, bool mast) {
+  std::string out = mast ? "index,t,left,right,mast_azimuth_rad,mast_elevation_rad\n" : "index,t,left,right\n";
+  for (const Frame& f : frames) {
+    out += fmt::format("{},{:.9f},{},{}", f.index, f.t, f.left, f.right);
+    out += mast ? fmt::format(",{:.17g},{:.17g}\n", f.mast_azimuth_rad, f.mast_elevation_rad) : "\n";
+  }
   return out;
 }
 
@@ -155,7 +171,7 @@ std::string FormatGprTraces(const std::vector<GprTraceStamp>& traces) {
 nlohmann::json CameraToJson(const DatasetCamera& camera) {
   const PinholeCamera& k = camera.intrinsics;
   const BrownConrady& d = k.distortion();
-  return {{"name", camera.name},
+  nlohmann::json j = {{"name", camera.name},
           {"model", "pinhole"},
           {"width", k.width()},
           {"height", k.height()},
@@ -164,8 +180,26 @@ nlohmann::json CameraToJson(const DatasetCamera& camera) {
           {"cx", k.cx()},
           {"cy", k.cy()},
           {"distortion", {d.k1, d.k2, d.p1, d.p2, d.k3}},
-          {"rectified", camera.rectified},
-          {"rover_from_camera", PoseToJson(camera.rover_from_camera)}};
+          {"rectified", camera.rectified}};
+  if (camera.on_mast) {
+    j["mount"] = "mast";
+    j["head_from_camera"] = PoseToJson(camera.head_from_camera);
+  } else {
+    j["rover_from_camera"] = PoseToJson(camera.rover_from_camera);
+  }
+  return j;
+}
+
+Rigid3d MastConfig::RoverFromHead(double azimuth_rad, double elevation_rad) const {
+  const Eigen::Quaterniond az(Eigen::AngleAxisd(azimuth_rad, Eigen::Vector3d::UnitZ()));
+  const Eigen::Quaterniond el(Eigen::AngleAxisd(-elevation_rad, Eigen::Vector3d::UnitY()));
+  return rover_from_mast * Rigid3d(az * el, Eigen::Vector3d::Zero());
+}
+
+Rigid3d Dataset::RoverFromCamera(const DatasetCamera& camera, const Frame& frame) const {
+  if (!camera.on_mast) return camera.rover_from_camera;
+  if (!mast) throw Error((root / "dataset.json").string(), "mast", "a mast for the mast camera " + camera.name);
+  return mast->RoverFromHead(frame.mast_azimuth_rad, frame.mast_elevation_rad) * camera.head_from_camera;
 }
 
 const DatasetCamera& Dataset::Camera(const std::string& camera_name) const {
@@ -206,6 +240,15 @@ Dataset ReadNativeDataset(const std::filesystem::path& dir) {
     if (!names.insert(ds.cameras.back().name).second) cams[i].Fail("name", "camera names to be unique");
   }
   if (ds.cameras.empty()) root.Fail("cameras", "at least one camera");
+  bool any_on_mast = false;
+  for (const DatasetCamera& c : ds.cameras) any_on_mast = any_on_mast || c.on_mast;
+  if (const auto m = root.Optional("mast")) ds.mast = MastConfig{m->Pose("rover_from_mast")};
+  if (any_on_mast && !ds.mast) root.Fail("mast", "a mast (rover_from_mast) for the cameras with \"mount\": \"mast\"");
+  if (ds.mast) {
+    for (DatasetCamera& c : ds.cameras) {
+      if (c.on_mast) c.rover_from_camera = ds.mast->RoverFromHead(0.0, 0.0) * c.head_from_camera;
+    }
+  }
   if (const auto s = root.Optional("stereo")) {
     ds.stereo = StereoPairing{s->String("left"), s->String("right")};
     for (const std::string& n : {ds.stereo->left, ds.stereo->right}) {
@@ -214,7 +257,7 @@ Dataset ReadNativeDataset(const std::filesystem::path& dir) {
     if (ds.stereo->left == ds.stereo->right) s->Fail("right", "a camera other than the left one");
     if (ds.RightFromLeft().translation.norm() < 1e-6) s->Fail("right", "a non-zero baseline between the cameras");
   }
-  ds.frames = ReadFrames(dir / root.String("frames", "frames.csv"), ds.stereo.has_value());
+  ds.frames = ReadFrames(dir / root.String("frames", "frames.csv"), ds.stereo.has_value(), any_on_mast);
 
   if (const auto imu = root.Optional("imu")) {
     ImuConfig c;
@@ -275,8 +318,12 @@ void WriteDataset(const Dataset& ds, const std::filesystem::path& dir) {
   j["cameras"] = nlohmann::json::array();
   for (const DatasetCamera& c : ds.cameras) j["cameras"].push_back(CameraToJson(c));
   if (ds.stereo) j["stereo"] = {{"left", ds.stereo->left}, {"right", ds.stereo->right}};
+  bool any_on_mast = false;
+  for (const DatasetCamera& c : ds.cameras) any_on_mast = any_on_mast || c.on_mast;
+  if (any_on_mast && !ds.mast) throw Error((dir / "dataset.json").string(), "mast", "a mast for the mast cameras");
+  if (ds.mast) j["mast"] = {{"rover_from_mast", PoseToJson(ds.mast->rover_from_mast)}};
   j["frames"] = "frames.csv";
-  WriteFileAtomic(dir / "frames.csv", FormatFrames(ds.frames));
+  WriteFileAtomic(dir / "frames.csv", FormatFrames(ds.frames, any_on_mast));
   if (ds.imu) {
     j["imu"] = {{"rate_hz", ds.imu->rate_hz},
                 {"rover_from_imu", PoseToJson(ds.imu->rover_from_imu)},

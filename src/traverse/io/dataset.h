@@ -19,11 +19,26 @@
 
 namespace traverse {
 
+// A pan/tilt mast head (mast cameras). At azimuth az (about the rover's z
+// axis, positive to the left) and elevation el (positive up) the head frame —
+// x along the boresight, y left, z up at zero angles — is
+//   rover_from_head = rover_from_mast · Rz(az) · Ry(−el),
+// where rover_from_mast places the head's rotation centre in the rover frame.
+struct MastConfig {
+  Rigid3d rover_from_mast;
+  Rigid3d RoverFromHead(double azimuth_rad, double elevation_rad) const;
+};
+
 struct DatasetCamera {
   std::string name;
   PinholeCamera intrinsics{1.0, 1.0, 0.0, 0.0, 1, 1};  // replaced by every reader
+  // Body-fixed cameras: the camera in the rover frame. Mast cameras: the
+  // pose at zero azimuth and elevation (kept consistent by readers).
   Rigid3d rover_from_camera;
   bool rectified = false;  // images already undistorted and rectified
+  // Mast cameras move with the head; head_from_camera is fixed.
+  bool on_mast = false;
+  Rigid3d head_from_camera;
 };
 
 struct StereoPairing {
@@ -36,6 +51,10 @@ struct Frame {
   double t = 0.0;     // seconds since the dataset epoch
   std::string left;   // image path relative to the dataset root
   std::string right;  // empty for monocular data
+  // Mast head angles when the frame's cameras are on the mast [rad]
+  // (frames.csv columns mast_azimuth_rad, mast_elevation_rad); 0 otherwise.
+  double mast_azimuth_rad = 0.0;
+  double mast_elevation_rad = 0.0;
 };
 
 struct ImuConfig {
@@ -96,6 +115,7 @@ struct Dataset {
   std::optional<GprConfig> gpr;
   std::vector<GprTraceStamp> gpr_traces;
 
+  std::optional<MastConfig> mast;         // when any camera is on_mast
   std::optional<Trajectory> groundtruth;  // world_from_rover
   std::vector<std::string> orbital;       // raster paths relative to root
   nlohmann::json metadata = nlohmann::json::object();  // free-form (scenario, seed, truth files)
@@ -105,8 +125,11 @@ struct Dataset {
   // The first camera of the stereo pair, or the only camera.
   const DatasetCamera& LeftCamera() const;
   std::filesystem::path ImagePath(const std::string& relative) const { return root / relative; }
-  // right_from_left of the stereo pair from the two rover_from_camera.
+  // right_from_left of the stereo pair from the two rover_from_camera (the
+  // same for body-fixed and mast cameras: both move with the head).
   Rigid3d RightFromLeft() const;
+  // The camera in the rover frame at `frame` (mast angles applied for mast cameras).
+  Rigid3d RoverFromCamera(const DatasetCamera& camera, const Frame& frame) const;
 };
 
 // Reads a dataset folder of any supported layout; throws Error naming the

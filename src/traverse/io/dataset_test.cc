@@ -73,6 +73,34 @@ TEST(Dataset, WriteReadRoundTrip) {
   }
 }
 
+// Mast cameras: head_from_camera is stored, frames carry the head angles, and
+// RoverFromCamera points the boresight where the angles say.
+TEST(Dataset, MastCamerasFollowTheHeadAngles) {
+  testing::TempDir dir;
+  Dataset ds = MakeDataset();
+  ds.mast = MastConfig{Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.4, 0.0, 1.3))};
+  // Camera looking along the head's x axis: camera z = head x, camera x = -head y, camera y = -head z.
+  for (DatasetCamera& c : ds.cameras) {
+    c.on_mast = true;
+    c.head_from_camera = Rigid3d(RoverFromForwardCameraRotation(), Eigen::Vector3d(0, c.name == "left" ? 0.1 : -0.1, 0));
+  }
+  ds.frames[2].mast_azimuth_rad = M_PI / 2;
+  ds.frames[3].mast_elevation_rad = -M_PI / 6;
+  WriteDataset(ds, dir.path());
+  const Dataset back = ReadDataset(dir.path());
+  ASSERT_TRUE(back.mast.has_value());
+  EXPECT_TRUE(back.cameras[0].on_mast);
+  EXPECT_NEAR(back.frames[2].mast_azimuth_rad, M_PI / 2, 1e-12);
+  EXPECT_NEAR(back.RightFromLeft().translation.norm(), 0.2, 1e-12);
+  const DatasetCamera& left = back.Camera("left");
+  auto boresight = [&](const Frame& f) { return back.RoverFromCamera(left, f).RotationMatrix().col(2).eval(); };
+  EXPECT_LT((boresight(back.frames[0]) - Eigen::Vector3d::UnitX()).norm(), 1e-12);   // straight ahead
+  EXPECT_LT((boresight(back.frames[2]) - Eigen::Vector3d::UnitY()).norm(), 1e-12);   // 90° left
+  EXPECT_LT((boresight(back.frames[3]) - Eigen::Vector3d(std::cos(M_PI / 6), 0, -0.5)).norm(), 1e-12);  // 30° down
+  // The head's rotation centre stays put: the left camera is 0.1 m left of it.
+  EXPECT_LT((back.RoverFromCamera(left, back.frames[2]).translation - Eigen::Vector3d(0.3, 0.0, 1.3)).norm(), 1e-12);
+}
+
 class DatasetErrors : public ::testing::Test {
  protected:
   void SetUp() override {

@@ -1,9 +1,13 @@
 traverse_module(odometry
   SRCS
+    dead_reckoning.cc
     metrics.cc
+    motion_estimation.cc
     synthetic_drift.cc
   DEPS
-    traverse_io
+    traverse_stereo
   TESTS
+    dead_reckoning_test.cc
     metrics_test.cc
+    motion_estimation_test.cc
 )

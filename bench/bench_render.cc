@@ -1,0 +1,86 @@
+// Cost of rendering one image of the polygon terrain from the Devon-like
+// stereo camera (70° horizontal FOV, 1 m above ground, 20° down), on one
+// thread, at 640×480 and 1280×960, and of one IntersectRay.
+//
+// "Warm" renders move the camera 0.2 m per iteration (as a rover between
+// frames) on a terrain whose tile cache was filled by a first render; "Cold"
+// renders each frame on a fresh terrain (the first frame of a run).
+//
+//   ./bench_render --benchmark_filter=Warm
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <memory>
+#include <random>
+
+#include "traverse/sim/render.h"
+#include "traverse/sim/terrain.h"
+
+namespace traverse::sim {
+namespace {
+
+PinholeCamera DevonCamera(int width) {
+  const int height = width * 3 / 4;
+  const double f = (width / 2.0) / std::tan(35.0 * M_PI / 180.0);
+  return PinholeCamera(f, f, (width - 1) / 2.0, (height - 1) / 2.0, width, height);
+}
+
+Rigid3d CameraPose(const Surface& s, double x, double y) {
+  const double pitch = 20.0 * M_PI / 180.0, c = std::cos(pitch), sn = std::sin(pitch);
+  Eigen::Matrix3d r;
+  r.col(0) = Eigen::Vector3d(0, -1, 0);
+  r.col(1) = Eigen::Vector3d(-sn, 0, -c);
+  r.col(2) = Eigen::Vector3d(c, 0, -sn);
+  return Rigid3d(r, Eigen::Vector3d(x, y, s.SmoothHeight(x, y) + 1.0));
+}
+
+void BM_RenderWarm(benchmark::State& state) {
+  const Terrain terrain(TerrainOptions{});
+  const PinholeCamera cam = DevonCamera(static_cast<int>(state.range(0)));
+  RenderOptions options;  // defaults: 1 thread, adaptive 4× supersampling, shadows
+  Render(terrain, cam, CameraPose(terrain, 10.0, 0.0), Lighting{}, options);
+  double x = 10.0;
+  for (auto _ : state) {
+    x += 0.2;
+    benchmark::DoNotOptimize(Render(terrain, cam, CameraPose(terrain, x, 0.0), Lighting{}, options));
+  }
+  state.counters["tiles"] = static_cast<double>(terrain.CachedTiles());
+  state.counters["cache_MB"] = static_cast<double>(terrain.CacheBytes()) / 1e6;
+}
+BENCHMARK(BM_RenderWarm)->Arg(640)->Arg(1280)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+
+void BM_RenderCold(benchmark::State& state) {
+  const PinholeCamera cam = DevonCamera(static_cast<int>(state.range(0)));
+  RenderOptions options;
+  for (auto _ : state) {
+    state.PauseTiming();
+    auto terrain = std::make_unique<Terrain>(TerrainOptions{});
+    state.ResumeTiming();
+    benchmark::DoNotOptimize(Render(*terrain, cam, CameraPose(*terrain, 10.0, 0.0), Lighting{}, options));
+    state.PauseTiming();
+    terrain.reset();
+    state.ResumeTiming();
+  }
+}
+BENCHMARK(BM_RenderCold)->Arg(640)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+void BM_IntersectRay(benchmark::State& state) {
+  const Terrain terrain(TerrainOptions{});
+  const Eigen::Vector3d origin(10.0, 0.0, terrain.SmoothHeight(10.0, 0.0) + 1.0);
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> el(-47.7, -0.5), az(-35.0, 35.0);  // the camera's ground rays
+  std::vector<Eigen::Vector3d> dirs(4096);
+  for (Eigen::Vector3d& d : dirs) {
+    const double e = el(rng) * M_PI / 180, a = az(rng) * M_PI / 180;
+    d = {std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e)};
+  }
+  for (const Eigen::Vector3d& d : dirs) terrain.IntersectRay(origin, d, 2000.0);  // warm the cache
+  size_t k = 0;
+  for (auto _ : state) benchmark::DoNotOptimize(terrain.IntersectRay(origin, dirs[k++ & 4095], 2000.0));
+}
+BENCHMARK(BM_IntersectRay);
+
+}  // namespace
+}  // namespace traverse::sim
+
+BENCHMARK_MAIN();

@@ -1,0 +1,54 @@
+// traverse simulate --scenario NAME --out DIR [--seed N] ...: a synthetic
+// Mars-analogue traverse with full ground truth (docs/simulate.md).
+#include <iostream>
+
+#include "traverse/app/command.h"
+#include "traverse/sim/simulate.h"
+#include "traverse/util/error.h"
+#include "traverse/util/log.h"
+
+namespace traverse::app {
+
+int RunSimulate(int argc, char** argv) {
+  CLI::App cli{"Simulate a Mars-analogue traverse with full ground truth: rendered stereo/mono/mast\n"
+               "images, IMU, wheel odometry, GPR and orbital products, written as a dataset folder.",
+               "traverse simulate"};
+  std::string scenario_name, out_dir, log_level = "info";
+  sim::ScenarioOverrides overrides;
+  sim::SimulateOptions options;
+  bool list = false;
+  cli.add_option("--scenario", scenario_name, "scenario name (see --list)");
+  cli.add_option("--out", out_dir, "dataset folder to write");
+  cli.add_flag("--list", list, "list the scenarios and exit");
+  cli.add_option("--seed", overrides.seed, "random seed (terrain, noise, GPR, ...)")->capture_default_str();
+  cli.add_option("--frames", overrides.max_frames, "at most this many frames (0: all)")->capture_default_str();
+  cli.add_option("--resolution", overrides.resolution, "stereo image size, e.g. 640x480 or 1280x960");
+  cli.add_option("--arc-deg", overrides.arc_deg, "flat-arc: turn angle [deg], 45..280");
+  cli.add_option("--arc-radius", overrides.arc_radius_m, "flat-arc: radius [m]");
+  cli.add_option("--speed", overrides.speed_mps, "flat-*: rover speed [m/s]");
+  cli.add_option("--fps", overrides.frame_rate_hz, "flat-*: frames per second instead of a frame every 1.5 cm");
+  cli.add_option("--illumination-change", overrides.illumination_change,
+                 "per-frame global illumination change, relative amplitude (0.3: +/-30 %)");
+  cli.add_option("--threads", options.num_threads, "rendering threads (0: all cores)")->capture_default_str();
+  cli.add_flag("--write-depth", options.write_depth, "also write ground-truth depth maps (float TIFF)");
+  AddCommonOptions(cli, &log_level);
+
+  return RunCommand(cli, argc, argv, [&] {
+    InitLogging(log_level);
+    if (list) {
+      for (const std::string& name : sim::ScenarioNames()) {
+        std::cout << name << "\n  " << sim::MakeScenario(name, overrides).description << "\n";
+      }
+      return 0;
+    }
+    if (scenario_name.empty()) throw Error("--scenario", "", "a scenario name (see --list)");
+    if (out_dir.empty()) throw Error("--out", "", "an output folder");
+    const sim::Scenario scenario = sim::MakeScenario(scenario_name, overrides);
+    OpenWorkspace(out_dir, argc, argv);
+    const sim::SimulationSummary summary = sim::Simulate(scenario, out_dir, options);
+    std::cout << summary.ToJson().dump(2) << "\n";
+    return 0;
+  });
+}
+
+}  // namespace traverse::app

@@ -1,0 +1,729 @@
+#include "traverse/odometry/motion_estimation.h"
+
+#include <fmt/format.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+
+#include "traverse/geometry/se3.h"
+#include "traverse/io/devon.h"
+#include "traverse/util/check.h"
+#include "traverse/util/error.h"
+#include "traverse/util/options.h"
+
+namespace traverse {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// Uniform integer in [0, n) from a 64-bit generator, by Lemire's multiply-and-
+// reject ("Fast random integer generation in an interval", 2019). Unlike
+// std::uniform_int_distribution its output is the same on every standard
+// library, so RANSAC is reproducible across compilers for a given seed.
+uint64_t UniformIndex(std::mt19937_64& rng, uint64_t n) {
+  unsigned __int128 m = static_cast<unsigned __int128>(rng()) * n;
+  uint64_t low = static_cast<uint64_t>(m);
+  if (low < n) {
+    const uint64_t threshold = (0 - n) % n;
+    while (low < threshold) {
+      m = static_cast<unsigned __int128>(rng()) * n;
+      low = static_cast<uint64_t>(m);
+    }
+  }
+  return static_cast<uint64_t>(m >> 64);
+}
+
+// eᵀ S⁻¹ e by Cholesky; +infinity if S is not positive definite.
+double Mahalanobis2(const Eigen::Vector3d& e, const Eigen::Matrix3d& s) {
+  const Eigen::LLT<Eigen::Matrix3d> llt(s);
+  if (llt.info() != Eigen::Success) return kInf;
+  const Eigen::Vector3d y = llt.matrixL().solve(e);
+  return y.squaredNorm();
+}
+
+// Spread of a point set: sqrt of the two largest eigenvalues of its scatter
+// matrix (largest first), about the mean.
+std::pair<double, double> Spread(std::span<const Eigen::Vector3d> points) {
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& p : points) mean += p;
+  mean /= static_cast<double>(points.size());
+  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+  for (const auto& p : points) scatter += (p - mean) * (p - mean).transpose();
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(scatter, Eigen::EigenvaluesOnly);
+  const Eigen::Vector3d l = eig.eigenvalues().cwiseMax(0.0);  // ascending
+  return {std::sqrt(l(2)), std::sqrt(l(1))};
+}
+
+// Collinear or coincident, relative to the set's extent.
+bool IsCollinear(std::span<const Eigen::Vector3d> points) {
+  const auto [major, minor] = Spread(points);
+  return !(major > 0.0) || minor <= 1e-7 * major;
+}
+
+// Samples too small or too thin to fix a rotation (RansacOptions).
+bool SampleDegenerate(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c,
+                      double min_separation, double min_aspect) {
+  const Eigen::Vector3d ab = b - a, ac = c - a, bc = c - b;
+  const double l_ab = ab.squaredNorm(), l_ac = ac.squaredNorm(), l_bc = bc.squaredNorm();
+  const double longest = std::max({l_ab, l_ac, l_bc});
+  const double shortest = std::min({l_ab, l_ac, l_bc});
+  if (!(shortest >= min_separation * min_separation) || !(longest > 0.0)) return true;
+  // |ab × ac| = twice the area = longest side × height onto it.
+  return ab.cross(ac).norm() < min_aspect * longest;
+}
+
+// The rigidity constraint for one pair: the distance between two points is
+// the same in both frames, within the propagated standard deviation
+// (first order: var(|p − q|) = uᵀ (Σp + Σq) u along the unit direction u).
+bool PairIsRigid(const Eigen::Vector3d& p1i, const Eigen::Matrix3d& c1i, const Eigen::Vector3d& p1j,
+                 const Eigen::Matrix3d& c1j, const Eigen::Vector3d& p2i, const Eigen::Matrix3d& c2i,
+                 const Eigen::Vector3d& p2j, const Eigen::Matrix3d& c2j, double gate_chi2_1) {
+  const Eigen::Vector3d d1 = p1i - p1j, d2 = p2i - p2j;
+  const double n1 = d1.norm(), n2 = d2.norm();
+  if (!(n1 > 0.0 && n2 > 0.0)) return false;
+  const Eigen::Vector3d u1 = d1 / n1, u2 = d2 / n2;
+  const double var = u1.dot((c1i + c1j) * u1) + u2.dot((c2i + c2j) * u2);
+  const double diff = n1 - n2;
+  return diff * diff <= gate_chi2_1 * var;
+}
+
+// Gates every correspondence under `t`: mask[i] = εᵢᵀ Wᵢ εᵢ ≤ threshold.
+// Returns the count and adds the inliers' εᵀ W ε to *sum.
+int Gate(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matrix3d> c1, std::span<const Eigen::Vector3d> p2,
+         std::span<const Eigen::Matrix3d> c2, const Rigid3d& t, double threshold, std::vector<bool>* mask,
+         double* sum) {
+  const Eigen::Matrix3d r = t.RotationMatrix();
+  const size_t n = p1.size();
+  mask->assign(n, false);
+  int count = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d e = p1[i] - (r * p2[i] + t.translation);
+    const double m2 = Mahalanobis2(e, c1[i] + r * c2[i] * r.transpose());
+    if (m2 <= threshold) {
+      (*mask)[i] = true;
+      ++count;
+      *sum += m2;
+    }
+  }
+  return count;
+}
+
+int CountTrue(const std::vector<bool>& mask) { return static_cast<int>(std::count(mask.begin(), mask.end(), true)); }
+
+bool Used(const std::vector<bool>& mask, size_t i) { return mask.empty() || mask[i]; }
+
+// Normal equations (3) of the ML cost (2) at t; false if some Σ₁ + C Σ₂ Cᵀ is
+// not positive definite.
+bool Linearize(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matrix3d> c1,
+               std::span<const Eigen::Vector3d> p2, std::span<const Eigen::Matrix3d> c2,
+               const std::vector<bool>& mask, const Rigid3d& t, bool exact_gradient, Matrix6d* h, Vector6d* g,
+               double* cost) {
+  const Eigen::Matrix3d r = t.RotationMatrix();
+  h->setZero();
+  g->setZero();
+  *cost = 0.0;
+  for (size_t i = 0; i < p1.size(); ++i) {
+    if (!Used(mask, i)) continue;
+    const Eigen::Vector3d q = r * p2[i] + t.translation;
+    const Eigen::Vector3d e = p1[i] - q;
+    const Eigen::Matrix3d s2 = r * c2[i] * r.transpose();
+    const Eigen::LLT<Eigen::Matrix3d> llt(c1[i] + s2);
+    if (llt.info() != Eigen::Success) return false;
+    const Eigen::Matrix3d w = llt.solve(Eigen::Matrix3d::Identity());
+    const Eigen::Vector3d we = w * e;
+    Eigen::Matrix<double, 3, 6> a;
+    a.leftCols<3>().setIdentity();
+    a.rightCols<3>() = -Hat(q);
+    const Eigen::Matrix<double, 6, 3> at_w = a.transpose() * w;
+    h->noalias() += at_w * a;
+    g->noalias() += a.transpose() * we;
+    // d(εᵀ W ε)/dφ through W(C): −2 (C Σ₂ Cᵀ w) × w, with w = W ε (header (3)).
+    if (exact_gradient) g->tail<3>() += (s2 * we).cross(we);
+    *cost += e.dot(we);
+  }
+  *h = 0.5 * (*h + h->transpose());
+  return true;
+}
+
+// Covariance H⁻¹ via the diagonally scaled information (metres and radians
+// differ in scale); nullopt if H is singular to working precision.
+std::optional<Matrix6d> InvertInformation(const Matrix6d& h) {
+  Vector6d d;
+  for (int k = 0; k < 6; ++k) {
+    if (!(h(k, k) > 0.0) || !std::isfinite(h(k, k))) return std::nullopt;
+    d(k) = 1.0 / std::sqrt(h(k, k));
+  }
+  const Matrix6d hs = d.asDiagonal() * h * d.asDiagonal();
+  const Eigen::SelfAdjointEigenSolver<Matrix6d> eig(hs);
+  if (eig.info() != Eigen::Success) return std::nullopt;
+  const Vector6d l = eig.eigenvalues();
+  if (!(l(0) > 1e-12 * l(5))) return std::nullopt;
+  const Matrix6d hs_inv = eig.eigenvectors() * l.cwiseInverse().asDiagonal() * eig.eigenvectors().transpose();
+  Matrix6d cov = d.asDiagonal() * hs_inv * d.asDiagonal();
+  return Matrix6d(0.5 * (cov + cov.transpose()));
+}
+
+void CheckSizes(size_t n1, size_t nc1, size_t n2, size_t nc2) {
+  TRV_CHECK(n1 == nc1 && n1 == n2 && n1 == nc2)
+      << "correspondence arrays differ in size: " << n1 << ", " << nc1 << ", " << n2 << ", " << nc2;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------
+
+std::optional<Rigid3d> RigidFromPointPairs(std::span<const Eigen::Vector3d> a, std::span<const Eigen::Vector3d> b,
+                                           std::span<const double> weights) {
+  TRV_CHECK_EQ(a.size(), b.size());
+  TRV_CHECK(weights.empty() || weights.size() == a.size()) << "one weight per point pair";
+  const size_t n = a.size();
+  if (n < 3) return std::nullopt;
+  auto weight = [&](size_t i) { return weights.empty() ? 1.0 : weights[i]; };
+  double total = 0.0;
+  int positive = 0;
+  Eigen::Vector3d ca = Eigen::Vector3d::Zero(), cb = Eigen::Vector3d::Zero();
+  for (size_t i = 0; i < n; ++i) {
+    const double w = weight(i);
+    TRV_CHECK(std::isfinite(w) && w >= 0.0) << "point pair weight " << w;
+    if (w == 0.0) continue;
+    total += w;
+    ++positive;
+    ca += w * a[i];
+    cb += w * b[i];
+  }
+  if (positive < 3 || !(total > 0.0)) return std::nullopt;
+  ca /= total;
+  cb /= total;
+  // Cross-covariance H = Σ w (b − b̄)(a − ā)ᵀ and the two scatter matrices.
+  Eigen::Matrix3d h = Eigen::Matrix3d::Zero(), sa = Eigen::Matrix3d::Zero(), sb = Eigen::Matrix3d::Zero();
+  for (size_t i = 0; i < n; ++i) {
+    const double w = weight(i);
+    if (w == 0.0) continue;
+    const Eigen::Vector3d da = a[i] - ca, db = b[i] - cb;
+    h.noalias() += w * db * da.transpose();
+    sa.noalias() += w * da * da.transpose();
+    sb.noalias() += w * db * db.transpose();
+  }
+  // The rotation is unique iff both sets span at least a plane.
+  for (const Eigen::Matrix3d* s : {&sa, &sb}) {
+    const Eigen::Vector3d l = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(*s, Eigen::EigenvaluesOnly).eigenvalues();
+    if (!(l(2) > 0.0) || !(l(1) > 1e-14 * l(2))) return std::nullopt;  // spread ratio 1e-7
+  }
+  // H = U S Vᵀ  ⇒  R = V diag(1, 1, det(V Uᵀ)) Uᵀ maximises tr(R H) over
+  // rotations (Arun et al. 1987; Umeyama 1991, eq. 39-40).
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::Matrix3d& u = svd.matrixU();
+  const Eigen::Matrix3d& v = svd.matrixV();
+  Eigen::Vector3d diag(1.0, 1.0, (v * u.transpose()).determinant() < 0.0 ? -1.0 : 1.0);
+  const Eigen::Matrix3d r = v * diag.asDiagonal() * u.transpose();
+  return Rigid3d(r, ca - r * cb);
+}
+
+// ---------------------------------------------------------------------------
+
+double ChiSquareCdf(double x, int dof) {
+  TRV_CHECK_GE(dof, 1);
+  if (!(x > 0.0)) return 0.0;
+  // Regularised lower incomplete gamma P(k/2, x/2) by its power series
+  // (Abramowitz & Stegun 6.5.29), summed in order of growing terms.
+  const double a = 0.5 * dof;
+  const double z = 0.5 * x;
+  if (z > a + 40.0 * std::sqrt(a) + 200.0) return 1.0;  // tail below 1e-300
+  double term = 1.0 / a;
+  double sum = term;
+  for (int n = 1; n < 100000; ++n) {
+    term *= z / (a + n);
+    sum += term;
+    if (term < sum * 1e-17) break;
+  }
+  const double log_p = a * std::log(z) - z - std::lgamma(a) + std::log(sum);
+  return std::min(1.0, std::exp(log_p));
+}
+
+double ChiSquareQuantile(double p, int dof) {
+  TRV_CHECK(p > 0.0 && p < 1.0) << "chi-square quantile of p = " << p;
+  double lo = 0.0, hi = dof + 10.0;
+  while (ChiSquareCdf(hi, dof) < p) hi *= 2.0;
+  for (int k = 0; k < 200 && hi - lo > 1e-14 * hi; ++k) {
+    const double mid = 0.5 * (lo + hi);
+    (ChiSquareCdf(mid, dof) < p ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+// ---------------------------------------------------------------------------
+
+void RansacOptions::Check() const {
+  if (max_iterations < 1) throw Error("--ransac-max-iterations", "", fmt::format("at least 1, got {}", max_iterations));
+  if (min_iterations < 0 || min_iterations > max_iterations) {
+    throw Error("--ransac-min-iterations", "",
+                fmt::format("between 0 and --ransac-max-iterations ({}), got {}", max_iterations, min_iterations));
+  }
+  if (!(confidence > 0.0 && confidence < 1.0)) {
+    throw Error("--ransac-confidence", "", fmt::format("a probability in (0, 1), got {}", confidence));
+  }
+  if (!(inlier_probability > 0.0 && inlier_probability < 1.0)) {
+    throw Error("--ransac-inlier-probability", "", fmt::format("a probability in (0, 1), got {}", inlier_probability));
+  }
+  if (!(std::isfinite(min_sample_separation_m) && min_sample_separation_m >= 0.0)) {
+    throw Error("RansacOptions", "min_sample_separation_m",
+                fmt::format("a finite distance >= 0 in metres, got {}", min_sample_separation_m));
+  }
+  if (!(min_sample_aspect >= 0.0 && min_sample_aspect < 0.866)) {
+    throw Error("RansacOptions", "min_sample_aspect", fmt::format("a ratio in [0, 0.866), got {}", min_sample_aspect));
+  }
+}
+
+void RansacOptions::Bind(OptionsBinder& b) {
+  b.Add("ransac-max-iterations", &max_iterations, "VO RANSAC: most samples drawn");
+  b.Add("ransac-min-iterations", &min_iterations, "VO RANSAC: fewest samples drawn before adaptive stopping");
+  b.Add("ransac-confidence", &confidence, "VO RANSAC: stop once an all-inlier sample was drawn with this probability");
+  b.Add("ransac-inlier-probability", &inlier_probability,
+        "VO RANSAC: a true match passes the Mahalanobis inlier gate with this probability");
+  b.Add("ransac-seed", &random_seed, "VO RANSAC: random seed");
+}
+
+RansacReport RansacRigidMotion(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matrix3d> c1,
+                               std::span<const Eigen::Vector3d> p2, std::span<const Eigen::Matrix3d> c2,
+                               const RansacOptions& options, int min_inliers) {
+  CheckSizes(p1.size(), c1.size(), p2.size(), c2.size());
+  options.Check();
+  TRV_CHECK_GE(min_inliers, 3);
+  RansacReport report;
+  const size_t n = p1.size();
+  report.inlier_mask.assign(n, false);
+  report.inlier_threshold = ChiSquareQuantile(options.inlier_probability, 3);
+  if (n < 3) {
+    report.failure_reason = fmt::format("too few correspondences for RANSAC: {} (a sample needs 3)", n);
+    return report;
+  }
+  const double rigidity_gate = ChiSquareQuantile(options.inlier_probability, 1);
+  const double log_failure = std::log(1.0 - options.confidence);
+
+  // Local optimisation: a few Gauss–Newton iterations per round.
+  constexpr int kLocalOptimizationRounds = 4;
+  MlRefinementOptions lo_options;
+  lo_options.max_iterations = 3;
+  lo_options.step_tolerance = 1e-6;
+
+  std::mt19937_64 rng(options.random_seed);
+  int best_count = -1, best_raw_count = -1;
+  double best_sum = kInf;
+  int needed = options.max_iterations;
+  std::vector<bool> mask;
+  Eigen::Vector3d s1[3], s2[3];
+  while (report.num_iterations < options.max_iterations &&
+         report.num_iterations < std::max(options.min_iterations, needed)) {
+    ++report.num_iterations;
+    size_t idx[3];
+    idx[0] = UniformIndex(rng, n);
+    do idx[1] = UniformIndex(rng, n); while (idx[1] == idx[0]);
+    do idx[2] = UniformIndex(rng, n); while (idx[2] == idx[0] || idx[2] == idx[1]);
+    for (int k = 0; k < 3; ++k) {
+      s1[k] = p1[idx[k]];
+      s2[k] = p2[idx[k]];
+    }
+    if (SampleDegenerate(s1[0], s1[1], s1[2], options.min_sample_separation_m, options.min_sample_aspect) ||
+        SampleDegenerate(s2[0], s2[1], s2[2], options.min_sample_separation_m, options.min_sample_aspect)) {
+      ++report.num_degenerate_samples;
+      continue;
+    }
+    if (options.rigidity_check) {
+      bool rigid = true;
+      for (int k = 0; k < 3 && rigid; ++k) {
+        const size_t i = idx[k], j = idx[(k + 1) % 3];
+        rigid = PairIsRigid(p1[i], c1[i], p1[j], c1[j], p2[i], c2[i], p2[j], c2[j], rigidity_gate);
+      }
+      if (!rigid) {
+        ++report.num_rigidity_rejected;
+        continue;
+      }
+    }
+    const std::optional<Rigid3d> t = RigidFromPointPairs(std::span<const Eigen::Vector3d>(s1, 3),
+                                                         std::span<const Eigen::Vector3d>(s2, 3));
+    if (!t) {
+      ++report.num_degenerate_samples;
+      continue;
+    }
+    double sum = 0.0;
+    Rigid3d hypothesis = *t;
+    int count = Gate(p1, c1, p2, c2, hypothesis, report.inlier_threshold, &mask, &sum);
+    if (options.local_optimization && count > best_raw_count && count >= 3) {
+      best_raw_count = count;
+      ++report.num_local_optimizations;
+      for (int round = 0; round < kLocalOptimizationRounds; ++round) {
+        const MlRefinementReport lo = RefineMotionMaximumLikelihood(p1, c1, p2, c2, mask, hypothesis, lo_options);
+        if (!lo.success) break;
+        std::vector<bool> lo_mask;
+        double lo_sum = 0.0;
+        const int lo_count = Gate(p1, c1, p2, c2, lo.cam1_from_cam2, report.inlier_threshold, &lo_mask, &lo_sum);
+        if (lo_count < count || (lo_count == count && lo_sum >= sum)) break;
+        hypothesis = lo.cam1_from_cam2;
+        const bool grew = lo_count > count;
+        count = lo_count;
+        sum = lo_sum;
+        mask.swap(lo_mask);
+        if (!grew) break;
+      }
+    }
+    if (count > best_count || (count == best_count && sum < best_sum)) {
+      best_count = count;
+      best_sum = sum;
+      report.cam1_from_cam2 = hypothesis;
+      report.inlier_mask = mask;
+      // Adaptive stopping (Fischler & Bolles 1981; Hartley & Zisserman 2004, §4.7.1).
+      const double w = static_cast<double>(count) / static_cast<double>(n);
+      const double log_miss = std::log1p(-w * w * w);  // log P(a sample is not all inliers)
+      if (w >= 1.0) {
+        needed = 0;
+      } else if (log_miss < 0.0) {
+        needed = static_cast<int>(std::min<double>(options.max_iterations, std::ceil(log_failure / log_miss)));
+      }
+    }
+  }
+  if (best_count < 0) {
+    report.failure_reason = fmt::format(
+        "no usable RANSAC sample among {} drawn: {} degenerate (points closer than {} m or nearly collinear), {} "
+        "failed the rigidity check (pairwise distances differ between the frames)",
+        report.num_iterations, report.num_degenerate_samples, options.min_sample_separation_m,
+        report.num_rigidity_rejected);
+    return report;
+  }
+  report.num_inliers = best_count;
+  if (best_count < min_inliers) {
+    report.failure_reason = fmt::format("no RANSAC consensus: the best motion has {} inliers of {} (need {})",
+                                        best_count, n, min_inliers);
+    return report;
+  }
+  report.success = true;
+  return report;
+}
+
+// ---------------------------------------------------------------------------
+
+void MlRefinementOptions::Check() const {
+  if (max_iterations < 1) throw Error("--ml-max-iterations", "", fmt::format("at least 1, got {}", max_iterations));
+  if (!(std::isfinite(step_tolerance) && step_tolerance > 0.0)) {
+    throw Error("MlRefinementOptions", "step_tolerance", fmt::format("a positive number, got {}", step_tolerance));
+  }
+}
+
+void MlRefinementOptions::Bind(OptionsBinder& b) {
+  b.Add("ml-max-iterations", &max_iterations, "VO maximum-likelihood refinement: most Gauss-Newton iterations");
+}
+
+double MotionCost(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matrix3d> c1,
+                  std::span<const Eigen::Vector3d> p2, std::span<const Eigen::Matrix3d> c2,
+                  const std::vector<bool>& mask, const Rigid3d& t) {
+  CheckSizes(p1.size(), c1.size(), p2.size(), c2.size());
+  TRV_CHECK(mask.empty() || mask.size() == p1.size());
+  const Eigen::Matrix3d r = t.RotationMatrix();
+  double cost = 0.0;
+  for (size_t i = 0; i < p1.size(); ++i) {
+    if (!Used(mask, i)) continue;
+    cost += Mahalanobis2(p1[i] - (r * p2[i] + t.translation), c1[i] + r * c2[i] * r.transpose());
+  }
+  return cost;
+}
+
+MlRefinementReport RefineMotionMaximumLikelihood(std::span<const Eigen::Vector3d> p1,
+                                                 std::span<const Eigen::Matrix3d> c1,
+                                                 std::span<const Eigen::Vector3d> p2,
+                                                 std::span<const Eigen::Matrix3d> c2, const std::vector<bool>& mask,
+                                                 const Rigid3d& initial, const MlRefinementOptions& options) {
+  CheckSizes(p1.size(), c1.size(), p2.size(), c2.size());
+  TRV_CHECK(mask.empty() || mask.size() == p1.size());
+  options.Check();
+  MlRefinementReport report;
+  report.cam1_from_cam2 = initial;
+  const int used = mask.empty() ? static_cast<int>(p1.size()) : CountTrue(mask);
+  if (used < 3) {
+    report.failure_reason = fmt::format("maximum-likelihood refinement needs at least 3 correspondences, got {}", used);
+    return report;
+  }
+  // Two phases. First the classic iteratively reweighted Gauss–Newton:
+  // Wᵢ recomputed from the current C, but held fixed in the gradient, which
+  // is robust from a distant start (far from the solution the exact
+  // gradient's W term is large and not modelled by H). Once the steps are
+  // small, the exact gradient of (2), so the iteration ends at the true
+  // minimiser; near it that term is O(σ / range) of the total and the
+  // convergence stays fast.
+  constexpr double kExactPhaseStep = 1e-6;  // metres and radians
+  const char* const kNotPd = "maximum-likelihood refinement: a residual covariance is not positive definite";
+  Rigid3d t = initial;
+  Matrix6d h;
+  Vector6d g;
+  double cost = 0.0;
+  bool exact = false;
+  for (int it = 0;; ++it) {
+    if (!Linearize(p1, c1, p2, c2, mask, t, exact, &h, &g, &cost)) {
+      report.failure_reason = kNotPd;
+      return report;
+    }
+    if (it == 0) report.initial_cost = cost;
+    if (report.iterations >= options.max_iterations) break;
+    const Eigen::LDLT<Matrix6d> ldlt(h);
+    Vector6d delta = ldlt.solve(g);
+    if (ldlt.info() != Eigen::Success || !delta.allFinite()) break;  // singular: reported below
+    // Backtracking: δ = H⁻¹ g is a descent direction of (2) in the exact
+    // phase; halve it until the cost does not increase (beyond round-off).
+    bool accepted = false;
+    Rigid3d t_new;
+    for (int halving = 0; halving < 30 && !accepted; ++halving) {
+      t_new = ExpSE3(delta) * t;
+      accepted = MotionCost(p1, c1, p2, c2, mask, t_new) <= cost * (1.0 + 1e-12) + 1e-300;
+      if (!accepted) delta *= 0.5;
+    }
+    if (!accepted) {
+      if (exact) {  // at the minimum to working precision
+        report.converged = true;
+        break;
+      }
+      exact = true;
+      continue;
+    }
+    t = t_new;
+    ++report.iterations;
+    const double step_rho = delta.head<3>().norm(), step_phi = delta.tail<3>().norm();
+    if (exact && step_rho < options.step_tolerance && step_phi < options.step_tolerance) {
+      report.converged = true;
+      if (!Linearize(p1, c1, p2, c2, mask, t, exact, &h, &g, &cost)) {
+        report.failure_reason = kNotPd;
+        return report;
+      }
+      break;
+    }
+    if (step_rho < kExactPhaseStep && step_phi < kExactPhaseStep) exact = true;
+  }
+  const std::optional<Matrix6d> cov = InvertInformation(h);
+  if (!cov) {
+    report.failure_reason =
+        "maximum-likelihood refinement: the information matrix is singular (the motion is not observable from "
+        "these points, e.g. they are collinear)";
+    return report;
+  }
+  report.success = true;
+  report.cam1_from_cam2 = t;
+  report.covariance = *cov;
+  report.final_cost = cost;
+  return report;
+}
+
+// ---------------------------------------------------------------------------
+
+void StereoMotionOptions::Check() const {
+  ransac.Check();
+  refinement.Check();
+  if (min_inliers < 3) throw Error("--min-inliers", "", fmt::format("at least 3, got {}", min_inliers));
+  if (max_refinement_rounds < 1) {
+    throw Error("StereoMotionOptions", "max_refinement_rounds", fmt::format("at least 1, got {}", max_refinement_rounds));
+  }
+}
+
+void StereoMotionOptions::Bind(OptionsBinder& b) {
+  ransac.Bind(b);
+  refinement.Bind(b);
+  b.Add("min-inliers", &min_inliers, "VO: fewest inliers for a step's motion to count as found");
+}
+
+StereoMotionResult EstimateStereoMotion(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matrix3d> c1,
+                                        std::span<const Eigen::Vector3d> p2, std::span<const Eigen::Matrix3d> c2,
+                                        const StereoMotionOptions& options) {
+  CheckSizes(p1.size(), c1.size(), p2.size(), c2.size());
+  options.Check();
+  StereoMotionResult result;
+  const size_t n = p1.size();
+  result.num_correspondences = static_cast<int>(n);
+  result.inlier_mask.assign(n, false);
+  auto fail = [&](std::string reason) {
+    result.success = false;
+    result.failure_reason = std::move(reason);
+    result.cam1_from_cam2 = Rigid3d::Identity();
+    result.covariance.setZero();
+    return result;
+  };
+
+  if (n < static_cast<size_t>(options.min_inliers)) {
+    return fail(fmt::format("too few correspondences: {} (need at least {})", n, options.min_inliers));
+  }
+  for (size_t i = 0; i < n; ++i) {
+    if (!p1[i].allFinite() || !p2[i].allFinite()) return fail(fmt::format("correspondence {}: non-finite point", i));
+    if (Eigen::LLT<Eigen::Matrix3d>(c1[i]).info() != Eigen::Success ||
+        Eigen::LLT<Eigen::Matrix3d>(c2[i]).info() != Eigen::Success || !c1[i].allFinite() || !c2[i].allFinite()) {
+      return fail(fmt::format("correspondence {}: point covariance not positive definite", i));
+    }
+  }
+  if (IsCollinear(p1) || IsCollinear(p2)) {
+    return fail("the points are collinear or coincident: the rotation about their line is not observable");
+  }
+
+  result.ransac = RansacRigidMotion(p1, c1, p2, c2, options.ransac, options.min_inliers);
+  result.ransac_iterations = result.ransac.num_iterations;
+  if (!result.ransac.success) return fail(result.ransac.failure_reason);
+
+  // Start: the SVD alignment of the RANSAC inliers with scalar weights
+  // 3 / tr(Σ₁ + Σ₂) (inverse mean variance), a better start than the
+  // minimal sample; the ML refinement does the rest.
+  std::vector<bool> mask = result.ransac.inlier_mask;
+  Rigid3d t = result.ransac.cam1_from_cam2;
+  {
+    std::vector<double> weights(n, 0.0);
+    for (size_t i = 0; i < n; ++i) {
+      if (mask[i]) weights[i] = 3.0 / (c1[i].trace() + c2[i].trace());
+    }
+    if (const std::optional<Rigid3d> start = RigidFromPointPairs(p1, p2, weights)) {
+      if (MotionCost(p1, c1, p2, c2, mask, *start) < MotionCost(p1, c1, p2, c2, mask, t)) t = *start;
+    }
+  }
+
+  // Rounds of refine + re-gate to a stable inlier set, each stopping when the
+  // frozen-weight phase has converged (1 µm / 1 µrad); then one exact-
+  // gradient refinement to full tolerance on the final set.
+  const double gate = result.ransac.inlier_threshold;
+  MlRefinementOptions rounds_options = options.refinement;
+  rounds_options.step_tolerance = std::max(options.refinement.step_tolerance, 1e-6);
+  MlRefinementReport ml;
+  for (int round = 1;; ++round) {
+    ml = RefineMotionMaximumLikelihood(p1, c1, p2, c2, mask, t, rounds_options);
+    result.refinement_iterations += ml.iterations;
+    result.refinement_rounds = round;
+    if (!ml.success) return fail(ml.failure_reason);
+    t = ml.cam1_from_cam2;
+    if (round >= options.max_refinement_rounds) break;
+    std::vector<bool> regated;
+    double unused = 0.0;
+    const int count = Gate(p1, c1, p2, c2, t, gate, &regated, &unused);
+    if (regated == mask || count < options.min_inliers) break;
+    mask = std::move(regated);
+  }
+  if (rounds_options.step_tolerance != options.refinement.step_tolerance) {
+    ml = RefineMotionMaximumLikelihood(p1, c1, p2, c2, mask, t, options.refinement);
+    result.refinement_iterations += ml.iterations;
+    if (!ml.success) return fail(ml.failure_reason);
+    t = ml.cam1_from_cam2;
+  }
+
+  result.success = true;
+  result.cam1_from_cam2 = t;
+  result.covariance = ml.covariance;
+  result.inlier_mask = mask;
+  result.inliers = CountTrue(mask);
+  result.final_cost = ml.final_cost;
+  result.refinement_converged = ml.converged;
+  const Eigen::Matrix3d r = t.RotationMatrix();
+  double sq = 0.0;
+  for (size_t i = 0; i < n; ++i) {
+    if (mask[i]) sq += (p1[i] - (r * p2[i] + t.translation)).squaredNorm();
+  }
+  result.rms_error_m = std::sqrt(sq / std::max(1, result.inliers));
+  const int dof = 3 * result.inliers - 6;
+  result.chi2_per_dof = dof > 0 ? result.final_cost / dof : 0.0;
+  return result;
+}
+
+// ---------------------------------------------------------------------------
+
+void StereoStepOptions::Check() const {
+  triangulation.Check();
+  motion.Check();
+}
+
+void StereoStepOptions::Bind(OptionsBinder& b) {
+  triangulation.Bind(b);
+  motion.Bind(b);
+}
+
+StereoStepResult EstimateStereoStep(const RectifiedGeometry& geometry, std::span<const StereoObservation> frame1,
+                                    std::span<const StereoObservation> frame2, const StereoStepOptions& options) {
+  TRV_CHECK_EQ(frame1.size(), frame2.size()) << "one observation per match in each frame";
+  options.Check();
+  StereoStepResult step;
+  step.num_matches = static_cast<int>(frame1.size());
+  const TriangulationBatch t1 = TriangulateAll(geometry, frame1, options.triangulation);
+  const TriangulationBatch t2 = TriangulateAll(geometry, frame2, options.triangulation);
+  std::vector<Eigen::Vector3d> p1, p2;
+  std::vector<Eigen::Matrix3d> c1, c2;
+  for (size_t i = 0; i < frame1.size(); ++i) {
+    const TriangulatedPoint& a = t1.points[i];
+    const TriangulatedPoint& b = t2.points[i];
+    ++step.rejected1[static_cast<int>(a.status)];
+    ++step.rejected2[static_cast<int>(b.status)];
+    if (!a.ok() || !b.ok()) continue;
+    p1.push_back(a.point);
+    c1.push_back(a.covariance);
+    p2.push_back(b.point);
+    c2.push_back(b.covariance);
+    step.match_index.push_back(static_cast<int>(i));
+  }
+  step.rejected1[0] = step.rejected2[0] = 0;
+  step.num_triangulated = static_cast<int>(p1.size());
+  step.motion = EstimateStereoMotion(p1, c1, p2, c2, options.motion);
+  step.match_inlier.assign(frame1.size(), false);
+  std::vector<double> depths;
+  for (size_t k = 0; k < step.match_index.size(); ++k) {
+    if (!step.motion.inlier_mask[k]) continue;
+    step.match_inlier[static_cast<size_t>(step.match_index[k])] = true;
+    depths.push_back(p1[k].z());
+  }
+  if (!depths.empty()) {
+    const auto mid = depths.begin() + static_cast<std::ptrdiff_t>(depths.size() / 2);
+    std::nth_element(depths.begin(), mid, depths.end());
+    step.median_depth1_m = *mid;
+  }
+  return step;
+}
+
+StereoStepResult EstimateStereoStep(const RectifiedGeometry& geometry, std::span<const MatchQuad> matches,
+                                    const StereoStepOptions& options) {
+  std::vector<StereoObservation> frame1(matches.size()), frame2(matches.size());
+  for (size_t i = 0; i < matches.size(); ++i) {
+    const MatchQuad& m = matches[i];
+    frame1[i] = {m.u_left1, m.v_left1, m.u_right1, m.v_right1};
+    frame2[i] = {m.u_left2, m.v_left2, m.u_right2, m.v_right2};
+  }
+  return EstimateStereoStep(geometry, frame1, frame2, options);
+}
+
+nlohmann::json StereoStepSummary(const StereoStepResult& step) {
+  const StereoMotionResult& m = step.motion;
+  nlohmann::json rejected1 = nlohmann::json::object(), rejected2 = nlohmann::json::object();
+  for (int s = 1; s < kNumTriangulationStatus; ++s) {
+    const char* name = TriangulationStatusName(static_cast<TriangulationStatus>(s));
+    rejected1[name] = step.rejected1[s];
+    rejected2[name] = step.rejected2[s];
+  }
+  nlohmann::json out = {
+      {"matches", step.num_matches},
+      {"triangulated", step.num_triangulated},
+      {"rejected_frame1", rejected1},
+      {"rejected_frame2", rejected2},
+      {"success", m.success},
+      {"inliers", m.inliers},
+      {"ransac_iterations", m.ransac_iterations},
+      {"refinement_iterations", m.refinement_iterations},
+      {"refinement_rounds", m.refinement_rounds},
+      {"final_cost", m.final_cost},
+      {"chi2_per_dof", m.chi2_per_dof},
+      {"rms_error_m", m.rms_error_m},
+      {"median_inlier_depth_m", step.median_depth1_m},
+  };
+  if (!m.success) {
+    out["failure_reason"] = m.failure_reason;
+    return out;
+  }
+  const Eigen::Vector3d t = m.cam1_from_cam2.translation;
+  const Eigen::Vector3d phi = LogSO3(m.cam1_from_cam2.rotation);
+  const Vector6d sigma = m.covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
+  out["translation_m"] = {t.x(), t.y(), t.z()};
+  out["rotation_vector_rad"] = {phi.x(), phi.y(), phi.z()};
+  out["sigma_rho_m"] = {sigma(0), sigma(1), sigma(2)};
+  out["sigma_phi_rad"] = {sigma(3), sigma(4), sigma(5)};
+  return out;
+}
+
+}  // namespace traverse

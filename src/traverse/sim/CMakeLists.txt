@@ -1,0 +1,25 @@
+traverse_module(sim
+  SRCS
+    gpr_sim.cc
+    motion.cc
+    noise.cc
+    orbital.cc
+    placed_rocks.cc
+    render.cc
+    scenario.cc
+    sensors.cc
+    simulate.cc
+    surface.cc
+    terrain.cc
+  DEPS
+    traverse_odometry opencv_imgproc opencv_imgcodecs
+  TESTS
+    gpr_sim_test.cc
+    motion_test.cc
+    orbital_test.cc
+    render_test.cc
+    simulate_test.cc
+    terrain_test.cc
+  TEST_DEPS
+    opencv_features2d
+)

@@ -1,0 +1,262 @@
+#include "traverse/sim/scenario.h"
+
+#include <cmath>
+#include <numbers>
+
+#include "traverse/util/error.h"
+
+namespace traverse::sim {
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+// rover_from_camera of a camera at `position` (rover frame) whose optical
+// axis has azimuth `yaw` (about rover z, + left) and is tilted `down` below
+// the horizontal.
+Rigid3d MountedCamera(const Eigen::Vector3d& position, double yaw, double down) {
+  const Eigen::Matrix3d r = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
+                            Eigen::AngleAxisd(down, Eigen::Vector3d::UnitY()).toRotationMatrix() *
+                            RoverFromForwardCameraRotation();
+  return Rigid3d(r, position);
+}
+
+// Focal length in pixels for a horizontal field of view.
+double FocalForFov(int width, double hfov_deg) { return 0.5 * width / std::tan(0.5 * hfov_deg * kDeg); }
+
+PinholeCamera Centred(int width, int height, double hfov_deg) {
+  const double f = FocalForFov(width, hfov_deg);
+  return PinholeCamera(f, f, 0.5 * (width - 1), 0.5 * (height - 1), width, height);
+}
+
+void ParseResolution(const std::string& text, int* width, int* height) {
+  if (text.empty()) return;
+  const size_t x = text.find('x');
+  try {
+    if (x == std::string::npos) throw std::invalid_argument(text);
+    *width = std::stoi(text.substr(0, x));
+    *height = std::stoi(text.substr(x + 1));
+  } catch (const std::exception&) {
+    throw Error("--resolution", "", "WIDTHxHEIGHT, e.g. 640x480 or 1280x960; got '" + text + "'");
+  }
+  if (*width < 16 || *height < 16 || *width > 8192 || *height > 8192) {
+    throw Error("--resolution", "", "an image size between 16 and 8192 px per side");
+  }
+}
+
+// Defaults shared by the Mars-analogue scenes.
+Scenario AnalogueBase(const std::string& name, const ScenarioOverrides& o) {
+  Scenario s;
+  s.name = name;
+  s.seed = o.seed;
+  s.terrain.kind = TerrainKind::kPolygons;
+  s.terrain.seed = o.seed;
+  s.lighting.sun_direction = Lighting::SunDirection(150.0 * kDeg, 35.0 * kDeg);
+  s.render.seed = o.seed;
+  s.illumination_change = 0.03;  // small auto-exposure / haze flicker
+  s.imu.seed = o.seed + 101;
+  s.imu.gravity_mps2 = kEarthGravity;  // an Earth analogue site, like Devon Island
+  s.imu.rover_from_imu = Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.0, 0.0, 0.5));
+  s.wheels.seed = o.seed + 202;
+  s.wheels.wheel_radius_m = 0.125;
+  s.wheels.track_width_m = 0.6;
+  s.motion.speed.cruise_speed_mps = 0.3;
+  s.motion.speed.max_accel_mps2 = 0.2;
+  s.motion.speed.start_dwell_s = 1.0;
+  s.motion.speed.end_dwell_s = 1.0;
+  s.motion.slip.base_slip = 0.02;
+  s.motion.slip.uphill_slip_per_rad = 0.6;
+  s.subsurface.seed = o.seed + 303;
+  s.gpr.seed = o.seed + 404;
+  // The antenna behind the rover, just above the ground, looking down.
+  s.gpr.rover_from_antenna = Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(-0.6, 0.0, 0.05));
+  s.orbital.random_seed = o.seed + 505;
+  return s;
+}
+
+Path MockRoverPath() {
+  // Straights, arcs with transitions and a waypoint leg, all inside the
+  // default terrain (x in [-20, 400], y in [-40, 40]); 357 m in total.
+  Path path(Eigen::Vector2d(0.0, 0.0), 0.0);
+  path.Straight(60.0)
+      .ArcWithTransitions(20.0, 40.0 * kDeg, 3.0)
+      .Straight(25.0)
+      .ArcWithTransitions(18.0, -80.0 * kDeg, 3.0)
+      .Straight(30.0)
+      .ArcWithTransitions(20.0, 40.0 * kDeg, 3.0);
+  const Pose2d end = path.end();
+  const Eigen::Vector2d p = end.position;
+  path.Waypoints({p + Eigen::Vector2d(30.0, 8.0), p + Eigen::Vector2d(60.0, -6.0), p + Eigen::Vector2d(90.0, 4.0)},
+                 WaypointOptions{8.0, 2.0});
+  path.Straight(357.0 - path.Length());
+  return path;
+}
+
+}  // namespace
+
+std::vector<CameraSpec> DevonStereoRig(int width, int height) {
+  CameraSpec left, right;
+  left.name = "left";
+  right.name = "right";
+  left.intrinsics = right.intrinsics = Centred(width, height, 70.0);
+  left.rover_from_camera = MountedCamera(Eigen::Vector3d(0.3, 0.12, 1.0), 0.0, 20.0 * kDeg);
+  right.rover_from_camera = left.rover_from_camera * Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.24, 0, 0));
+  return {left, right};
+}
+
+CameraSpec SideLookingCamera() {
+  CameraSpec cam;
+  cam.name = "side";
+  cam.intrinsics = Centred(640, 480, 43.0);
+  cam.rover_from_camera = MountedCamera(Eigen::Vector3d(0.0, -0.2, 0.77), -90.0 * kDeg, 37.0 * kDeg);
+  return cam;
+}
+
+void Scenario::Check() const {
+  if (cameras.empty()) throw Error("scenario " + name, "cameras", "at least one camera");
+  if (!(frame_spacing_m > 0) && !(frame_rate_hz > 0) && !mast_target_rock) {
+    throw Error("scenario " + name, "frame_spacing_m", "a positive frame spacing or rate");
+  }
+  if (!(illumination_change >= 0 && illumination_change < 0.9)) {
+    throw Error("--illumination-change", "", "a relative amplitude in [0, 0.9)");
+  }
+  if (max_frames < 0) throw Error("--frames", "", "a non-negative frame limit");
+  terrain.Check();
+  motion.Check();
+  lighting.Check();
+  render.Check();
+  imu.Check();
+  wheels.Check();
+  if (with_gpr) {
+    subsurface.Check();
+    gpr.Check();
+  }
+  if (with_orbital) orbital.Check();
+}
+
+std::vector<std::string> ScenarioNames() {
+  return {"tiny", "lake-orbiter-transect", "mock-rover", "flat-straight", "flat-arc", "target-approach"};
+}
+
+Scenario MakeScenario(const std::string& name, const ScenarioOverrides& o) {
+  Scenario s;
+  int width = 640, height = 480;
+  if (name == "tiny") {
+    s = AnalogueBase(name, o);
+    s.description = "3 m over polygon terrain with a 320x240 stereo pair every 0.25 m, GPR and orbital products";
+    width = 320;
+    height = 240;
+    ParseResolution(o.resolution, &width, &height);
+    s.cameras = DevonStereoRig(width, height);
+    s.stereo = StereoPairing{"left", "right"};
+    s.path = StraightTransect(Eigen::Vector2d(0.0, 0.0), 0.0, 3.0);
+    s.frame_spacing_m = 0.25;
+    s.with_gpr = true;
+    s.gpr.time_window_ns = 60.0;
+    s.with_orbital = true;
+    s.orbital.extent = Bounds2d{-10.0, 15.0, -10.0, 10.0};
+    s.orbital.margin_m = 2.0;
+  } else if (name == "lake-orbiter-transect") {
+    s = AnalogueBase(name, o);
+    s.description = "60 m straight transect over polygon terrain, a stereo pair every 0.18 m (as in the field data)";
+    ParseResolution(o.resolution, &width, &height);
+    s.cameras = DevonStereoRig(width, height);
+    s.stereo = StereoPairing{"left", "right"};
+    s.path = StraightTransect(Eigen::Vector2d(0.0, 0.0), 0.0, 60.0);
+    s.frame_spacing_m = 0.18;
+    s.with_gpr = true;
+    s.with_orbital = true;
+    s.orbital.extent = Bounds2d{-15.0, 75.0, -25.0, 25.0};
+  } else if (name == "mock-rover") {
+    s = AnalogueBase(name, o);
+    s.description = "357 m mixed path (straights, arcs, waypoints) over polygon terrain, a stereo pair every 0.25 m";
+    ParseResolution(o.resolution, &width, &height);
+    s.cameras = DevonStereoRig(width, height);
+    s.stereo = StereoPairing{"left", "right"};
+    s.path = MockRoverPath();
+    s.frame_spacing_m = 0.25;
+    s.with_gpr = true;
+    s.with_orbital = true;
+  } else if (name == "flat-straight" || name == "flat-arc") {
+    if (!o.resolution.empty()) throw Error("--resolution", "", "no resolution for the fixed 640x480 side camera");
+    s.name = name;
+    s.seed = o.seed;
+    s.terrain.kind = TerrainKind::kFlat;
+    s.terrain.seed = o.seed;
+    s.terrain.bounds = Bounds2d{-10.0, 10.0, -10.0, 10.0};
+    s.terrain.margin_m = 20.0;
+    s.lighting.sun_direction = Lighting::SunDirection(120.0 * kDeg, 50.0 * kDeg);
+    s.render.seed = o.seed;
+    s.imu.seed = o.seed + 101;
+    s.imu.gravity_mps2 = kEarthGravity;
+    s.wheels.seed = o.seed + 202;
+    s.wheels.wheel_radius_m = 0.1;
+    s.wheels.track_width_m = 0.5;
+    s.cameras = {SideLookingCamera()};
+    s.motion.speed.cruise_speed_mps = o.speed_mps > 0 ? o.speed_mps : 0.03;
+    s.motion.speed.max_accel_mps2 = 0.02;
+    s.frame_spacing_m = 0.015;
+    if (o.frame_rate_hz > 0) s.frame_rate_hz = o.frame_rate_hz;
+    if (name == "flat-straight") {
+      s.description = "4 m straight on flat paved ground, side-looking camera, a frame every 1.5 cm";
+      s.path = StraightTransect(Eigen::Vector2d(-2.0, 0.0), 0.0, 4.0);
+    } else {
+      const double arc_deg = o.arc_deg > 0 ? o.arc_deg : 90.0;
+      const double radius = o.arc_radius_m > 0 ? o.arc_radius_m : 2.5;
+      if (arc_deg < 45.0 || arc_deg > 280.0) throw Error("--arc-deg", "", "a turn between 45 and 280 degrees");
+      if (radius < 0.5 || radius > 8.0) throw Error("--arc-radius", "", "a radius between 0.5 and 8 m");
+      s.description = "a " + std::to_string(static_cast<int>(arc_deg)) + " deg arc on flat paved ground, side camera";
+      // Centre the circle on the terrain: start south of the origin heading east, turning left.
+      s.path = CircularArc(Eigen::Vector2d(0.0, -radius), 0.0, radius, arc_deg * kDeg);
+    }
+  } else if (name == "target-approach") {
+    s = AnalogueBase(name, o);
+    s.description = "a rock designated 10 m ahead on rough terrain; 25 cm steps, heading changes up to 10 deg";
+    s.terrain.rock_cover_fraction = 0.10;
+    s.terrain.hummock_amplitude_m = 0.05;
+    const Eigen::Vector2d target(10.0, 0.8);
+    s.placed_rocks = {PlacedRock{target, 0.16, 0.12, 0.14, 0.3, 0.55, 0.2}};
+    TargetApproachOptions approach;
+    approach.step_length_m = 0.25;
+    approach.max_heading_change_rad = 10.0 * kDeg;
+    approach.standoff_m = 1.0;
+    approach.heading_noise_rad = 3.0 * kDeg;
+    approach.seed = o.seed + 606;
+    // Start facing 15° off the target so the first steps must turn.
+    s.path = TargetApproachPath(Pose2d{Eigen::Vector2d(0.0, 0.0), -15.0 * kDeg}, target, approach);
+    s.motion.speed.cruise_speed_mps = 0.1;
+    s.motion.speed.max_accel_mps2 = 0.1;
+    s.motion.speed.pause_s = 2.0;
+    s.mast = MastConfig{Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.3, 0.0, 1.4))};
+    int nav_w = 640, nav_h = 480;
+    ParseResolution(o.resolution, &nav_w, &nav_h);
+    CameraSpec nav_left, nav_right, narrow;
+    nav_left.name = "mast_left";
+    nav_right.name = "mast_right";
+    narrow.name = "mast_narrow";
+    nav_left.intrinsics = nav_right.intrinsics = Centred(nav_w, nav_h, 45.0);
+    narrow.intrinsics = Centred(nav_w, nav_h, 17.0);
+    for (CameraSpec* c : {&nav_left, &nav_right, &narrow}) c->on_mast = true;
+    // Cameras look along the head's x axis: camera axes (x right, y down, z forward).
+    nav_left.head_from_camera = Rigid3d(RoverFromForwardCameraRotation(), Eigen::Vector3d(0.0, 0.1, 0.0));
+    nav_right.head_from_camera = Rigid3d(RoverFromForwardCameraRotation(), Eigen::Vector3d(0.0, -0.1, 0.0));
+    // On the head's boresight line, ahead of the rotation centre: pointing the
+    // head at the target centres it in the narrow camera exactly.
+    narrow.head_from_camera = Rigid3d(RoverFromForwardCameraRotation(), Eigen::Vector3d(0.06, 0.0, 0.0));
+    s.cameras = {nav_left, nav_right, narrow};
+    s.stereo = StereoPairing{"mast_left", "mast_right"};
+    s.frame_spacing_m = 0.0;  // a frame at every stop
+    s.mast_target_rock = 0;
+    s.with_gpr = false;
+    s.with_orbital = false;
+  } else {
+    std::string names;
+    for (const std::string& n : ScenarioNames()) names += (names.empty() ? "" : ", ") + n;
+    throw Error("--scenario", "", "one of " + names + "; got '" + name + "'");
+  }
+  if (o.illumination_change >= 0) s.illumination_change = o.illumination_change;
+  s.max_frames = o.max_frames;
+  s.Check();
+  return s;
+}
+
+}  // namespace traverse::sim

@@ -1,0 +1,115 @@
+// Named simulator presets (`traverse simulate --scenario NAME`): the terrain,
+// the rover's path and speed, its cameras, sensors and illumination, and the
+// optional GPR and orbital products — everything a simulated traverse is
+// made of, in one value that simulate.h turns into a dataset folder.
+//
+//   Scenario s = MakeScenario("lake-orbiter-transect", {.seed = 3});
+//   SimulationSummary summary = Simulate(s, "runs/lake", {});
+//
+// Presets (docs/simulate.md):
+//   tiny                   a few metres over polygon terrain, small images: for tests
+//   lake-orbiter-transect  60 m straight over polygon terrain, a stereo pair every 0.18 m
+//   mock-rover             357 m mixed path (straights, arcs, waypoints), a pair every 0.25 m
+//   flat-straight          4 m straight on flat paved ground, side camera, a frame every 1.5 cm
+//   flat-arc               a 90° arc of 2.5 m radius on flat ground, side camera, every 1.5 cm
+//   target-approach        a rock designated 10 m ahead, rough terrain, 25 cm steps,
+//                          heading changes up to 10°, mast cameras pointed at the target
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "traverse/io/dataset.h"
+#include "traverse/sim/gpr_sim.h"
+#include "traverse/sim/motion.h"
+#include "traverse/sim/orbital.h"
+#include "traverse/sim/placed_rocks.h"
+#include "traverse/sim/render.h"
+#include "traverse/sim/sensors.h"
+#include "traverse/sim/terrain.h"
+
+namespace traverse::sim {
+
+// A camera of the simulated rover (dataset.json's cameras entry).
+struct CameraSpec {
+  std::string name;
+  PinholeCamera intrinsics{1.0, 1.0, 0.0, 0.0, 1, 1};
+  Rigid3d rover_from_camera;  // body cameras
+  bool on_mast = false;       // mast cameras: head_from_camera instead
+  Rigid3d head_from_camera;
+};
+
+// Settings a user may override on the command line for any preset.
+struct ScenarioOverrides {
+  uint64_t seed = 1;
+  // Image size "640x480" or "1280x960" (the stereo rig); empty: the preset's.
+  std::string resolution;
+  // Limit the number of frames (0: all), e.g. for quick looks.
+  int max_frames = 0;
+  // flat-arc: turn angle [deg] (45..280) and radius [m]; flat-*: rover
+  // speed [m/s] and camera rate [Hz]; 0 keeps the preset's frame spacing.
+  double arc_deg = 0.0;
+  double arc_radius_m = 0.0;
+  double speed_mps = 0.0;
+  double frame_rate_hz = 0.0;
+  // Relative amplitude of the per-frame global illumination change (clouds
+  // passing), e.g. 0.3 for ±30 %; negative keeps the preset's.
+  double illumination_change = -1.0;
+};
+
+struct Scenario {
+  std::string name;
+  std::string description;
+  uint64_t seed = 1;
+
+  TerrainOptions terrain;
+  std::vector<PlacedRock> placed_rocks;  // e.g. the designated target
+  Path path;
+  MotionOptions motion;
+  // The rover body rests on the smooth ground averaged over a disc of this
+  // radius [m] (its wheelbase), so it straddles narrow troughs.
+  double rover_footprint_radius_m = 0.5;
+
+  std::vector<CameraSpec> cameras;
+  std::optional<StereoPairing> stereo;
+  std::optional<MastConfig> mast;
+  // The mast head points at the top of placed_rocks[i] in every frame
+  // (target-approach), and frames are taken at every stop of the rover.
+  std::optional<size_t> mast_target_rock;
+  // Frames every `frame_spacing_m` of travel, or at `frame_rate_hz` when > 0.
+  double frame_spacing_m = 0.18;
+  double frame_rate_hz = 0.0;
+  int max_frames = 0;
+
+  Lighting lighting;
+  RenderOptions render;  // noise, supersampling; exposure is fixed per scenario
+  // Per-frame illumination gain 1 + a·n(t), n a smooth seeded signal in
+  // [-1, 1] (passing clouds), and a matching offset of up to 5a DN.
+  double illumination_change = 0.0;
+
+  ImuOptions imu;
+  WheelOptions wheels;
+  bool with_gpr = false;
+  SubsurfaceOptions subsurface;
+  GprSimOptions gpr;
+  bool with_orbital = false;
+  OrbitalOptions orbital;
+
+  // Throws Error naming the field for an inconsistent scenario.
+  void Check() const;
+};
+
+std::vector<std::string> ScenarioNames();
+// Throws Error("--scenario", "", "one of ...") for an unknown name.
+Scenario MakeScenario(const std::string& name, const ScenarioOverrides& overrides = {});
+
+// The stereo rig of the Devon Island field data (Bumblebee XB3-like): 24 cm
+// baseline, 70° horizontal field of view, ~1 m above the ground, 20° down.
+std::vector<CameraSpec> DevonStereoRig(int width, int height);
+// The side-looking monocular camera of the flat-ground experiments: 0.77 m
+// above the ground, looking to the rover's right and 37° down, 43° field of
+// view, 640×480.
+CameraSpec SideLookingCamera();
+
+}  // namespace traverse::sim

@@ -1,0 +1,338 @@
+#include "traverse/sim/simulate.h"
+
+#include <fmt/format.h>
+
+#include <chrono>
+#include <cmath>
+#include <opencv2/imgcodecs.hpp>
+#include <random>
+
+#include "traverse/io/json_file.h"
+#include "traverse/io/trajectory_io.h"
+#include "traverse/util/atomic_file.h"
+#include "traverse/util/check.h"
+#include "traverse/util/error.h"
+#include "traverse/util/log.h"
+#include "traverse/util/progress.h"
+
+namespace traverse::sim {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); }
+
+// The ground as the rover's body feels it: SmoothHeight averaged over the
+// rover's footprint (a disc of `radius_m`: the centre and two rings of 8
+// points), so a rover straddles a trough instead of diving into it. An
+// average of C¹ functions with fixed weights stays C¹, so IMU data stay well
+// defined. Everything else is the base surface's.
+class FootprintSurface : public Surface {
+ public:
+  FootprintSurface(const Surface& base, double radius_m) : base_(base) {
+    offsets_.push_back({Eigen::Vector2d::Zero(), 1.0});
+    for (int ring = 1; ring <= 2; ++ring) {
+      for (int k = 0; k < 8; ++k) {
+        const double a = (k + 0.5 * (ring - 1)) * M_PI / 4.0;
+        offsets_.push_back({0.5 * ring * radius_m * Eigen::Vector2d(std::cos(a), std::sin(a)), ring == 1 ? 1.0 : 0.5});
+      }
+    }
+    double total = 0.0;
+    for (const auto& o : offsets_) total += o.second;
+    for (auto& o : offsets_) o.second /= total;
+  }
+  Bounds2d bounds() const override { return base_.bounds(); }
+  double Height(double x, double y) const override { return base_.Height(x, y); }
+  double SmoothHeight(double x, double y) const override {
+    double z = 0.0;
+    for (const auto& [d, w] : offsets_) z += w * base_.SmoothHeight(x + d.x(), y + d.y());
+    return z;
+  }
+  Eigen::Vector2d SmoothGradient(double x, double y) const override {
+    Eigen::Vector2d g = Eigen::Vector2d::Zero();
+    for (const auto& [d, w] : offsets_) g += w * base_.SmoothGradient(x + d.x(), y + d.y());
+    return g;
+  }
+  double Albedo(double x, double y) const override { return base_.Albedo(x, y); }
+
+ private:
+  const Surface& base_;
+  std::vector<std::pair<Eigen::Vector2d, double>> offsets_;
+};
+
+// Frame times: at every stop when the mast tracks a target (stop-and-go
+// imaging), else by distance or by rate.
+std::vector<double> FrameTimes(const Scenario& s, const Motion& motion) {
+  std::vector<double> times;
+  if (s.mast_target_rock) {
+    for (const MotionPhase& stop : motion.Stops()) times.push_back(0.5 * (stop.t_begin + stop.t_end));
+    if (times.empty() || times.front() > motion.StartTime() + 1e-9) times.insert(times.begin(), motion.StartTime());
+  } else if (s.frame_rate_hz > 0) {
+    times = motion.TimesAtRate(s.frame_rate_hz);
+  } else {
+    times = motion.TimesAtDistanceSpacing(s.frame_spacing_m);
+  }
+  // Strictly increasing (a frame due at a stop is taken once).
+  std::vector<double> unique;
+  for (double t : times) {
+    if (unique.empty() || t > unique.back() + 1e-9) unique.push_back(t);
+  }
+  if (s.max_frames > 0 && static_cast<int>(unique.size()) > s.max_frames) unique.resize(static_cast<size_t>(s.max_frames));
+  return unique;
+}
+
+void WriteImage(const std::filesystem::path& path, const cv::Mat& image) {
+  AtomicFile file(path);
+  if (!cv::imwrite(file.temp_path().string(), image)) throw Error(path.string(), "", "a writable image file");
+  file.Commit();
+}
+
+// Seeded per-frame illumination change: gain 1 + a·u, offset 5a·v DN with
+// u, v uniform in [-1, 1], independent per frame (the hardest case for
+// methods that compare intensities between frames).
+std::pair<double, double> Illumination(const Scenario& s, int64_t frame) {
+  if (s.illumination_change <= 0) return {1.0, 0.0};
+  std::mt19937_64 rng(s.seed * 1000003ULL + static_cast<uint64_t>(frame) * 7919ULL + 17);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const double gain = 1.0 + s.illumination_change * u(rng);
+  const double offset = 5.0 * s.illumination_change * u(rng);
+  return {gain, offset};
+}
+
+DatasetCamera ToDatasetCamera(const CameraSpec& c) {
+  DatasetCamera d;
+  d.name = c.name;
+  d.intrinsics = c.intrinsics;
+  d.rover_from_camera = c.rover_from_camera;
+  d.on_mast = c.on_mast;
+  d.head_from_camera = c.head_from_camera;
+  d.rectified = !c.intrinsics.HasDistortion();
+  return d;
+}
+
+}  // namespace
+
+RenderOptions FrameRenderOptions(const Scenario& scenario, double exposure_dn, int64_t frame, size_t camera_index,
+                                 int num_threads) {
+  RenderOptions r = scenario.render;
+  r.num_threads = num_threads;
+  r.exposure_mode = ExposureMode::kFixed;
+  r.exposure_dn = exposure_dn;
+  r.frame = frame;
+  const auto [gain, offset] = Illumination(scenario, frame);
+  r.illumination_gain = gain;
+  r.illumination_offset_dn = offset;
+  r.seed = scenario.render.seed * 31 + camera_index;  // independent noise per camera
+  return r;
+}
+
+nlohmann::json SimulationSummary::ToJson() const {
+  return {{"scenario", scenario},       {"seed", seed},
+          {"frames", frames},           {"images", images},
+          {"distance_m", distance_m},   {"duration_s", duration_s},
+          {"imu_samples", imu_samples}, {"wheel_samples", wheel_samples},
+          {"gpr_traces", gpr_traces},   {"orbital", orbital},
+          {"render_ms_per_image", render_ms_per_image}, {"seconds", seconds}};
+}
+
+SimulatedWorld::~SimulatedWorld() = default;
+
+SimulatedWorld::SimulatedWorld(const Scenario& scenario) : scenario_(scenario) {
+  scenario_.Check();
+  terrain_ = std::make_unique<Terrain>(scenario_.terrain);
+  surface_ = std::make_unique<SurfaceWithPlacedRocks>(*terrain_, scenario_.placed_rocks);
+  footprint_ = std::make_unique<FootprintSurface>(*surface_, scenario_.rover_footprint_radius_m);
+  motion_ = std::make_unique<Motion>(*footprint_, scenario_.path, scenario_.motion);
+  ScenarioGeometry& g = geometry_;
+  g.frame_times = FrameTimes(scenario_, *motion_);
+  if (g.frame_times.size() < 2) throw Error("scenario " + scenario_.name, "frames", "at least two frames");
+  g.site_from_rover = motion_->SampleTrajectory(g.frame_times);
+  g.site_from_world = g.site_from_rover.front().pose;
+  for (const StampedPose& p : g.site_from_rover) {
+    double az = 0.0, el = 0.0;
+    if (scenario_.mast && scenario_.mast_target_rock) {
+      std::tie(az, el) = PointMast(p.pose, surface_->RockTop(*scenario_.mast_target_rock));
+    }
+    g.mast_azimuth_rad.push_back(az);
+    g.mast_elevation_rad.push_back(el);
+  }
+}
+
+std::pair<double, double> SimulatedWorld::PointMast(const Rigid3d& site_from_rover,
+                                                    const Eigen::Vector3d& target_in_site) const {
+  TRV_CHECK(scenario_.mast.has_value());
+  const Eigen::Vector3d t = scenario_.mast->rover_from_mast.Inverse() * (site_from_rover.Inverse() * target_in_site);
+  return {std::atan2(t.y(), t.x()), std::atan2(t.z(), std::hypot(t.x(), t.y()))};
+}
+
+Rigid3d SimulatedWorld::SiteFromCamera(const CameraSpec& camera, const Rigid3d& site_from_rover, double azimuth_rad,
+                                       double elevation_rad) const {
+  if (!camera.on_mast) return site_from_rover * camera.rover_from_camera;
+  TRV_CHECK(scenario_.mast.has_value());
+  return site_from_rover * scenario_.mast->RoverFromHead(azimuth_rad, elevation_rad) * camera.head_from_camera;
+}
+
+SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path& out_dir,
+                           const SimulateOptions& options) {
+  const auto t_start = Clock::now();
+  std::error_code ec;
+  std::filesystem::create_directories(out_dir, ec);
+  if (ec) throw Error(out_dir.string(), "--out", "a folder that can be created (" + ec.message() + ")");
+
+  const SimulatedWorld world(scenario);
+  const Scenario& s = world.scenario();
+  const ScenarioGeometry& geo = world.geometry();
+  const Motion& motion = world.motion();
+  const size_t n_frames = geo.frame_times.size();
+  spdlog::info("simulating '{}' (seed {}): {} frames over {:.1f} m, {:.0f} s", s.name, s.seed, n_frames,
+               motion.TotalDistance(), motion.Duration());
+
+  Dataset ds;
+  ds.root = out_dir;
+  ds.name = s.name;
+  for (const CameraSpec& c : s.cameras) ds.cameras.push_back(ToDatasetCamera(c));
+  ds.stereo = s.stereo;
+  ds.mast = s.mast;
+
+  // Exposure fixed for the whole scenario from the first frame's view, as a
+  // rover locks exposure for a traverse; illumination changes then show.
+  double exposure_dn = 0.0;
+  {
+    RenderOptions probe = s.render;
+    probe.num_threads = options.num_threads;
+    probe.exposure_mode = ExposureMode::kAuto;
+    probe.samples_per_pixel = 1;
+    const CameraSpec& first = s.cameras.front();
+    const Rigid3d site_from_camera =
+        world.SiteFromCamera(first, geo.site_from_rover[0].pose, geo.mast_azimuth_rad[0], geo.mast_elevation_rad[0]);
+    exposure_dn = Render(world.surface(), first.intrinsics, site_from_camera, s.lighting, probe).exposure_dn;
+  }
+
+  for (const CameraSpec& c : s.cameras) std::filesystem::create_directories(out_dir / c.name);
+  if (options.write_depth) {
+    for (const CameraSpec& c : s.cameras) std::filesystem::create_directories(out_dir / "truth" / "depth" / c.name);
+  }
+  std::filesystem::create_directories(out_dir / "truth");
+
+  Progress progress("rendering " + s.name, static_cast<int64_t>(n_frames),
+                    options.progress ? Progress::Mode::kAuto : Progress::Mode::kSilent);
+  double render_seconds = 0.0;
+  int images = 0;
+  std::string truth_frames = "index,t,distance_m,slip,illumination_gain,illumination_offset_dn\n";
+  for (size_t i = 0; i < n_frames; ++i) {
+    Frame frame;
+    frame.index = static_cast<int64_t>(i);
+    frame.t = geo.frame_times[i];
+    frame.mast_azimuth_rad = geo.mast_azimuth_rad[i];
+    frame.mast_elevation_rad = geo.mast_elevation_rad[i];
+    const auto [gain, offset] = Illumination(s, frame.index);
+    const std::string file = fmt::format("{:06d}.png", i);
+    for (size_t c = 0; c < s.cameras.size(); ++c) {
+      const CameraSpec& cam = s.cameras[c];
+      const Rigid3d site_from_camera =
+          world.SiteFromCamera(cam, geo.site_from_rover[i].pose, frame.mast_azimuth_rad, frame.mast_elevation_rad);
+      const RenderOptions frame_render = FrameRenderOptions(s, exposure_dn, frame.index, c, options.num_threads);
+      const auto t0 = Clock::now();
+      const RenderedImage img = Render(world.surface(), cam.intrinsics, site_from_camera, s.lighting, frame_render);
+      render_seconds += Seconds(t0, Clock::now());
+      ++images;
+      WriteImage(out_dir / cam.name / file, img.image);
+      if (options.write_depth) {
+        WriteImage(out_dir / "truth" / "depth" / cam.name / fmt::format("{:06d}.tiff", i), img.depth);
+      }
+      const std::string rel = cam.name + "/" + file;
+      if (s.stereo && cam.name == s.stereo->right) {
+        frame.right = rel;
+      } else if (frame.left.empty()) {
+        frame.left = rel;
+      }
+    }
+    truth_frames += fmt::format("{},{:.9f},{:.6f},{:.6f},{:.6f},{:.6f}\n", i, frame.t,
+                                motion.DistanceTravelled(frame.t), motion.Slip(frame.t), gain, offset);
+    ds.frames.push_back(frame);
+    progress.Advance();
+  }
+  progress.Finish();
+  WriteFileAtomic(out_dir / "truth" / "frames.csv", truth_frames);
+
+  // Ground truth in F0 at the frame times and on a 10 Hz grid in between
+  // (poses at any other time: Motion, or interpolation of this file).
+  {
+    std::vector<double> times = geo.frame_times;
+    for (double t = motion.StartTime(); t <= motion.EndTime(); t += 0.1) times.push_back(t);
+    std::sort(times.begin(), times.end());
+    std::vector<double> unique;
+    for (double t : times) {
+      if (unique.empty() || t > unique.back() + 1e-6) unique.push_back(t);
+    }
+    // Keep the exact frame times where a grid time came within 1 µs of one.
+    const Trajectory site = motion.SampleTrajectory(unique);
+    Trajectory gt;
+    const Rigid3d world_from_site = geo.site_from_world.Inverse();
+    for (const StampedPose& p : site) gt.Add(p.t, world_from_site * p.pose);
+    ds.groundtruth = std::move(gt);
+  }
+
+  const ImuSimulation imu = SimulateImu(motion, s.imu);
+  ds.imu = imu.config;
+  ds.imu_samples = imu.samples;
+  const WheelSimulation wheels = SimulateWheels(motion, s.wheels);
+  ds.wheels = wheels.config;
+  ds.wheel_samples = wheels.samples;
+
+  SimulationSummary summary;
+  if (s.with_gpr) {
+    // Trigger along a dense sampling of the motion (100 Hz).
+    const Trajectory dense = motion.SampleTrajectory(motion.TimesAtRate(100.0));
+    const std::vector<GprTrigger> triggers = TriggerGprTraces(dense, s.gpr.rover_from_antenna, s.gpr.trace_spacing_m);
+    const SubsurfaceModel subsurface(world.surface(), s.subsurface, SubsurfaceRegion(triggers, s.subsurface, s.gpr));
+    GprSimOptions gpr = s.gpr;
+    gpr.num_threads = options.num_threads;
+    const GprSimResult result = SimulateGpr(world.surface(), subsurface, triggers, gpr);
+    std::filesystem::create_directories(out_dir / "gpr");
+    WriteGprLine(out_dir / "gpr" / "LINE00", result.line);
+    ds.gpr = MakeGprConfig(gpr, "LINE00");
+    ds.gpr_traces = result.stamps;
+    WriteJsonFile(out_dir / "truth" / "gpr_truth.json", result.truth);
+    summary.gpr_traces = static_cast<int>(result.stamps.size());
+  }
+  if (s.with_orbital) {
+    OrbitalOptions orbital = s.orbital;
+    orbital.num_threads = options.num_threads;
+    WriteOrbitalProducts(out_dir, world.surface(), orbital);
+    ds.orbital = {"orbital/ori.tif", "orbital/dtm.tif"};
+    summary.orbital = true;
+  }
+
+  ds.metadata = {{"generator", "traverse simulate"},
+                 {"scenario", s.name},
+                 {"description", s.description},
+                 {"seed", s.seed},
+                 {"site_from_world", PoseToJson(geo.site_from_world)},
+                 {"gravity_mps2", s.imu.gravity_mps2},
+                 {"exposure_dn", exposure_dn},
+                 {"truth", {{"frames", "truth/frames.csv"}}}};
+  if (s.with_gpr) ds.metadata["truth"]["gpr"] = "truth/gpr_truth.json";
+  if (s.with_orbital) ds.metadata["truth"]["orbital"] = "orbital/misregistration.json";
+  if (options.write_depth) ds.metadata["truth"]["depth"] = "truth/depth/<camera>/NNNNNN.tiff";
+  if (s.mast_target_rock) {
+    const Eigen::Vector3d top = world.placed_rock_surface().RockTop(*s.mast_target_rock);
+    const Eigen::Vector3d in_world = geo.site_from_world.Inverse() * top;
+    ds.metadata["target"] = {{"site", {top.x(), top.y(), top.z()}}, {"world", {in_world.x(), in_world.y(), in_world.z()}}};
+  }
+  summary.scenario = s.name;
+  summary.seed = s.seed;
+  summary.frames = static_cast<int>(n_frames);
+  summary.images = images;
+  summary.distance_m = motion.DistanceTravelled(geo.frame_times.back()) - motion.DistanceTravelled(geo.frame_times.front());
+  summary.duration_s = geo.frame_times.back() - geo.frame_times.front();
+  summary.imu_samples = static_cast<int>(ds.imu_samples.size());
+  summary.wheel_samples = static_cast<int>(ds.wheel_samples.size());
+  summary.render_ms_per_image = images > 0 ? 1000.0 * render_seconds / images : 0.0;
+  summary.seconds = Seconds(t_start, Clock::now());
+  WriteJsonFile(out_dir / "truth" / "simulation.json", summary.ToJson());
+  WriteDataset(ds, out_dir);  // dataset.json last: the folder is complete
+  return summary;
+}
+
+}  // namespace traverse::sim

@@ -1,0 +1,94 @@
+// Turns a Scenario into a dataset folder (DESIGN.md "Dataset folder") with
+// full ground truth: rendered images, IMU and wheel data, GPR line, orbital
+// products, groundtruth.tum, and truth/ files for what a dataset does not
+// carry (per-frame illumination, reflectors, misregistration).
+//
+//   SimulationSummary s = Simulate(MakeScenario("tiny"), "runs/tiny", {});
+//   Dataset ds = ReadDataset("runs/tiny");   // reads back unchanged
+#pragma once
+
+#include <filesystem>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <utility>
+
+#include "traverse/sim/scenario.h"
+
+namespace traverse::sim {
+
+struct SimulateOptions {
+  // Threads for rendering (<= 0: all cores); output bytes do not depend on it.
+  int num_threads = 0;
+  // Also write truth/depth/<camera>/NNNNNN.tiff: float32 z-depth per pixel [m], NaN for sky.
+  bool write_depth = false;
+  // Show a progress bar (terminal) or progress lines (logs).
+  bool progress = true;
+};
+
+struct SimulationSummary {
+  std::string scenario;
+  uint64_t seed = 0;
+  int frames = 0;
+  int images = 0;
+  double distance_m = 0.0;
+  double duration_s = 0.0;
+  int imu_samples = 0;
+  int wheel_samples = 0;
+  int gpr_traces = 0;
+  bool orbital = false;
+  double render_ms_per_image = 0.0;
+  double seconds = 0.0;
+  nlohmann::json ToJson() const;
+};
+
+// The poses (site_from_rover), frame times and pointing a scenario implies,
+// without rendering anything: for tests and for the online rover simulator.
+struct ScenarioGeometry {
+  std::vector<double> frame_times;
+  Trajectory site_from_rover;           // at frame_times
+  std::vector<double> mast_azimuth_rad;  // per frame (0 without a mast)
+  std::vector<double> mast_elevation_rad;
+  Rigid3d site_from_world;              // the rover at the first frame: F0
+};
+
+// The scene a scenario describes, built once: terrain (with placed rocks),
+// the rover's motion, the frame times and camera poses. Simulate() renders
+// it; tests and the online rover query it.
+class SimulatedWorld {
+ public:
+  explicit SimulatedWorld(const Scenario& scenario);
+  ~SimulatedWorld();
+  const Scenario& scenario() const { return scenario_; }
+  const Terrain& terrain() const { return *terrain_; }
+  const Surface& surface() const { return *surface_; }
+  const SurfaceWithPlacedRocks& placed_rock_surface() const { return *surface_; }
+  const Motion& motion() const { return *motion_; }
+  const ScenarioGeometry& geometry() const { return geometry_; }
+  // Mast angles that point the head at a site point from a rover pose.
+  std::pair<double, double> PointMast(const Rigid3d& site_from_rover, const Eigen::Vector3d& target_in_site) const;
+  // The camera in the site frame for a rover pose and mast angles.
+  Rigid3d SiteFromCamera(const CameraSpec& camera, const Rigid3d& site_from_rover, double azimuth_rad,
+                         double elevation_rad) const;
+
+ private:
+  Scenario scenario_;
+  std::unique_ptr<Terrain> terrain_;
+  std::unique_ptr<SurfaceWithPlacedRocks> surface_;
+  std::unique_ptr<Surface> footprint_;  // what the rover body rests on
+  std::unique_ptr<Motion> motion_;
+  ScenarioGeometry geometry_;
+};
+
+// The render settings of camera `camera_index` at frame `frame`: the
+// scenario's, with the exposure fixed for the traverse (metadata
+// "exposure_dn" of a simulated dataset), the frame's illumination change and
+// per-camera sensor noise. Simulate() renders every image with these.
+RenderOptions FrameRenderOptions(const Scenario& scenario, double exposure_dn, int64_t frame, size_t camera_index,
+                                 int num_threads = 1);
+
+// Throws Error for an invalid scenario or an unwritable folder. The folder
+// is created; dataset.json is written last.
+SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path& out_dir,
+                           const SimulateOptions& options);
+
+}  // namespace traverse::sim

@@ -1,0 +1,267 @@
+// The simulator end to end: a scenario becomes a dataset folder that reads
+// back through the io reader, whose images are exactly what the ground-truth
+// poses see, and whose bytes depend only on the seed.
+#include "traverse/sim/simulate.h"
+
+#include <gtest/gtest.h>
+
+#include <map>
+#include <opencv2/imgcodecs.hpp>
+
+#include "test_support.h"
+#include "traverse/io/dataset.h"
+#include "traverse/io/gpr_dt1.h"
+#include "traverse/io/json_file.h"
+#include "traverse/util/error.h"
+#include "traverse/util/text.h"
+
+namespace traverse::sim {
+namespace {
+
+SimulateOptions Quiet(int threads = 1) {
+  SimulateOptions o;
+  o.num_threads = threads;
+  o.progress = false;
+  return o;
+}
+
+// Every file of a folder, by relative path, with its bytes.
+std::map<std::string, std::string> Files(const std::filesystem::path& dir) {
+  std::map<std::string, std::string> out;
+  for (const auto& e : std::filesystem::recursive_directory_iterator(dir)) {
+    if (e.is_regular_file()) out[std::filesystem::relative(e.path(), dir).string()] = ReadFileBytes(e.path());
+  }
+  return out;
+}
+
+class TinySimulation : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new testing::TempDir();
+    scenario_ = new Scenario(MakeScenario("tiny", {}));
+    summary_ = new SimulationSummary(Simulate(*scenario_, dir_->path(), Quiet(1)));
+  }
+  static void TearDownTestSuite() {
+    delete summary_;
+    delete scenario_;
+    delete dir_;
+  }
+  static testing::TempDir* dir_;
+  static Scenario* scenario_;
+  static SimulationSummary* summary_;
+};
+testing::TempDir* TinySimulation::dir_ = nullptr;
+Scenario* TinySimulation::scenario_ = nullptr;
+SimulationSummary* TinySimulation::summary_ = nullptr;
+
+TEST_F(TinySimulation, DatasetReadsBackWithEverySensor) {
+  const Dataset ds = ReadDataset(dir_->path());
+  EXPECT_EQ(ds.source, "traverse-dataset");
+  ASSERT_EQ(static_cast<int>(ds.frames.size()), summary_->frames);
+  EXPECT_EQ(ds.frames.size(), 13u);  // 3 m at a pair every 0.25 m, both ends included
+  ASSERT_TRUE(ds.stereo.has_value());
+  EXPECT_NEAR(ds.RightFromLeft().translation.norm(), 0.24, 1e-12);
+  for (const Frame& f : ds.frames) {
+    const cv::Mat left = cv::imread(ds.ImagePath(f.left).string(), cv::IMREAD_UNCHANGED);
+    ASSERT_FALSE(left.empty()) << f.left;
+    EXPECT_EQ(left.cols, 320);
+    EXPECT_EQ(left.type(), CV_8UC1);
+    EXPECT_TRUE(std::filesystem::exists(ds.ImagePath(f.right))) << f.right;
+  }
+  ASSERT_TRUE(ds.groundtruth.has_value());
+  EXPECT_LT(ds.groundtruth->front().pose.translation.norm(), 1e-12);  // F0: the rover at the first frame
+  // Frames are spaced by odometer distance (3-D travel over the ground), so
+  // the ground-truth path up to the last frame is 12 x 0.25 m long.
+  Trajectory to_last;
+  for (const StampedPose& p : *ds.groundtruth) {
+    if (p.t <= ds.frames.back().t + 1e-9) to_last.Add(p.t, p.pose);
+  }
+  EXPECT_NEAR(to_last.PathLength(), 3.0, 0.01);
+  ASSERT_TRUE(ds.imu.has_value());
+  EXPECT_GT(ds.imu_samples.size(), 100u);
+  ASSERT_TRUE(ds.wheels.has_value());
+  EXPECT_GT(ds.wheel_samples.size(), 10u);
+  ASSERT_TRUE(ds.gpr.has_value());
+  // A trace every 5 cm of antenna travel: consecutive antenna positions at
+  // the trace times (from the exact motion) are 5 cm apart.
+  ASSERT_GT(ds.gpr_traces.size(), 50u);
+  const SimulatedWorld world(*scenario_);
+  for (size_t i = 1; i < ds.gpr_traces.size(); ++i) {
+    const Eigen::Vector3d a = (world.motion().SiteFromRover(ds.gpr_traces[i - 1].t) * ds.gpr->rover_from_antenna).translation;
+    const Eigen::Vector3d b = (world.motion().SiteFromRover(ds.gpr_traces[i].t) * ds.gpr->rover_from_antenna).translation;
+    ASSERT_NEAR((b - a).norm(), 0.05, 1e-3) << "trace " << i;
+  }
+  const GprLine line = ReadGprLine(dir_->path() / "gpr" / "LINE00.HD");
+  EXPECT_EQ(line.traces.size(), ds.gpr_traces.size());
+  EXPECT_EQ(ds.orbital.size(), 2u);
+  for (const std::string& raster : ds.orbital) EXPECT_TRUE(std::filesystem::exists(ds.ImagePath(raster))) << raster;
+  EXPECT_TRUE(std::filesystem::exists(dir_->path() / "orbital" / "misregistration.json"));
+  EXPECT_EQ(ds.metadata["scenario"], "tiny");
+  for (const auto& [name, bytes] : Files(dir_->path())) {
+    EXPECT_EQ(name.find(".tmp"), std::string::npos) << name;
+  }
+}
+
+// The written images are exactly what a camera at the ground-truth pose
+// sees: groundtruth.tum agrees with the motion at the frame times, and
+// re-rendering a frame from that pose with the dataset's own calibration
+// reproduces the written pixels exactly.
+TEST_F(TinySimulation, ImagesAreRenderedFromTheGroundTruthPoses) {
+  const Dataset ds = ReadDataset(dir_->path());
+  const SimulatedWorld world(*scenario_);
+  const Rigid3d site_from_world = ds.metadata.contains("site_from_world")
+                                      ? JsonReader(&ds.metadata, "dataset.json", "metadata").Pose("site_from_world")
+                                      : Rigid3d();
+  const double exposure_dn = ds.metadata["exposure_dn"].get<double>();
+  for (size_t k : {size_t{0}, size_t{7}}) {
+    const Frame& frame = ds.frames[k];
+    // The GT file (F0) at the frame time, taken back to the site frame.
+    const Rigid3d site_from_rover = site_from_world * *ds.groundtruth->Interpolate(frame.t);
+    const Rigid3d exact = world.motion().SiteFromRover(frame.t);
+    EXPECT_LT((site_from_rover.translation - exact.translation).norm(), 1e-8);
+    EXPECT_LT(RotationAngle(site_from_rover.rotation.conjugate() * exact.rotation), 1e-10);
+    for (size_t c = 0; c < ds.cameras.size(); ++c) {
+      const DatasetCamera& cam = ds.cameras[c];
+      // Rendered from the exact pose (the file's agrees to 1e-8 m above).
+      const RenderedImage img = Render(world.surface(), cam.intrinsics, exact * cam.rover_from_camera,
+                                       scenario_->lighting, FrameRenderOptions(*scenario_, exposure_dn, frame.index, c));
+      const cv::Mat back = cv::imread(ds.ImagePath(c == 0 ? frame.left : frame.right).string(), cv::IMREAD_UNCHANGED);
+      EXPECT_EQ(cv::norm(back, img.image, cv::NORM_INF), 0.0) << "frame " << k << " camera " << cam.name;
+    }
+  }
+}
+
+// Back-projecting the left image's ground-truth depth and projecting into the
+// right camera (both from dataset.json) lands on the point the right
+// camera's own ground-truth depth sees there.
+TEST_F(TinySimulation, StereoGeometryIsExact) {
+  const Dataset ds = ReadDataset(dir_->path());
+  const SimulatedWorld world(*scenario_);
+  const Frame& frame = ds.frames[4];
+  const Rigid3d site_from_rover = world.motion().SiteFromRover(frame.t);
+  const DatasetCamera& left = ds.Camera("left");
+  const DatasetCamera& right = ds.Camera("right");
+  RenderOptions options = scenario_->render;
+  options.samples_per_pixel = 1;
+  const RenderedImage l = Render(world.surface(), left.intrinsics, site_from_rover * left.rover_from_camera,
+                                 scenario_->lighting, options);
+  const RenderedImage r = Render(world.surface(), right.intrinsics, site_from_rover * right.rover_from_camera,
+                                 scenario_->lighting, options);
+  const Rigid3d right_from_left = ds.RightFromLeft();
+  int checked = 0;
+  double worst_m = 0.0;
+  for (int v = 140; v < 240; v += 7) {
+    for (int u = 20; u < 300; u += 11) {
+      const float z = l.depth.at<float>(v, u);
+      if (!std::isfinite(z)) continue;
+      const Eigen::Vector3d p_left = z * left.intrinsics.Unproject(Eigen::Vector2d(u, v));
+      const Eigen::Vector3d p_right = right_from_left * p_left;
+      const auto px = right.intrinsics.Project(p_right);
+      if (!px || !right.intrinsics.InImage(*px, 2.0)) continue;
+      // Nearest right pixel's GT depth, back-projected, versus p_right, with
+      // the pixel offset accounted for: compare along the right ray at px.
+      const int ur = static_cast<int>(std::lround(px->x())), vr = static_cast<int>(std::lround(px->y()));
+      const float zr = r.depth.at<float>(vr, ur);
+      if (!std::isfinite(zr)) continue;
+      // Only smooth ground (no depth edge within the pixel neighbourhood).
+      const float zr_next = r.depth.at<float>(vr, ur + 1);
+      if (!std::isfinite(zr_next) || std::abs(zr_next - zr) > 0.01f * zr) continue;
+      const Eigen::Vector3d q_right = zr * right.intrinsics.Unproject(Eigen::Vector2d(ur, vr));
+      const double pixel_footprint = zr / right.intrinsics.fx();  // metres per pixel at that depth
+      worst_m = std::max(worst_m, (q_right - p_right).norm() / (pixel_footprint * std::max(1.0, 1.0)));
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 100);
+  // Within one pixel footprint (the nearest-pixel sampling), i.e. the two GT
+  // depth maps describe the same surface from the calibrated rig.
+  EXPECT_LT(worst_m, 1.5);
+}
+
+TEST_F(TinySimulation, SameSeedSameBytesAtAnyThreadCount) {
+  testing::TempDir again;
+  Simulate(*scenario_, again.path(), Quiet(2));
+  const auto a = Files(dir_->path()), b = Files(again.path());
+  ASSERT_EQ(a.size(), b.size());
+  for (const auto& [name, bytes] : a) {
+    if (name == "truth/simulation.json") continue;  // timings
+    ASSERT_TRUE(b.count(name)) << name;
+    EXPECT_TRUE(bytes == b.at(name)) << name << " differs";
+  }
+  testing::TempDir other;
+  ScenarioOverrides o;
+  o.seed = 2;
+  o.max_frames = 2;
+  Simulate(MakeScenario("tiny", o), other.path(), Quiet(2));
+  EXPECT_NE(ReadFileBytes(other / "left" / "000001.png"), a.at("left/000001.png"));
+}
+
+TEST(Scenarios, EveryPresetIsValidAndStaysOnItsTerrain) {
+  for (const std::string& name : ScenarioNames()) {
+    const Scenario s = MakeScenario(name, {});
+    EXPECT_FALSE(s.description.empty()) << name;
+    const Bounds2d b = s.terrain.bounds;
+    for (double d = 0.0; d <= s.path.Length(); d += 0.5) {
+      const Eigen::Vector2d p = s.path.At(d).position;
+      EXPECT_TRUE(b.Contains(p.x(), p.y())) << name << " at " << d << " m: " << p.transpose();
+    }
+  }
+  EXPECT_NEAR(MakeScenario("mock-rover", {}).path.Length(), 357.0, 1e-6);
+  EXPECT_NEAR(MakeScenario("lake-orbiter-transect", {}).path.Length(), 60.0, 1e-9);
+  EXPECT_NEAR(MakeScenario("flat-arc", {}).path.Length(), 2.5 * M_PI / 2, 1e-9);
+  ScenarioOverrides arc;
+  arc.arc_deg = 280;
+  EXPECT_NEAR(MakeScenario("flat-arc", arc).path.Length(), 2.5 * 280 * M_PI / 180, 1e-9);
+}
+
+TEST(Scenarios, CamerasAreMountedAsSpecified) {
+  const std::vector<CameraSpec> rig = DevonStereoRig(640, 480);
+  const Eigen::Vector3d axis = rig[0].rover_from_camera.RotationMatrix().col(2);
+  EXPECT_NEAR(std::asin(-axis.z()) * 180 / M_PI, 20.0, 1e-9);  // 20° down
+  EXPECT_NEAR(2 * std::atan(320.0 / rig[0].intrinsics.fx()) * 180 / M_PI, 70.0, 1e-9);
+  EXPECT_NEAR((rig[1].rover_from_camera.translation - rig[0].rover_from_camera.translation).norm(), 0.24, 1e-12);
+  const CameraSpec side = SideLookingCamera();
+  const Eigen::Vector3d side_axis = side.rover_from_camera.RotationMatrix().col(2);
+  EXPECT_NEAR(side_axis.y(), -std::cos(37 * M_PI / 180), 1e-12);  // to the rover's right
+  EXPECT_NEAR(side_axis.z(), -std::sin(37 * M_PI / 180), 1e-12);  // 37° down
+  EXPECT_NEAR(side.rover_from_camera.translation.z(), 0.77, 1e-12);
+  EXPECT_NEAR(2 * std::atan(320.0 / side.intrinsics.fx()) * 180 / M_PI, 43.0, 1e-9);
+}
+
+TEST(Scenarios, TargetApproachPointsTheMastAtTheTarget) {
+  ScenarioOverrides o;
+  const Scenario s = MakeScenario("target-approach", o);
+  const SimulatedWorld world(s);
+  const ScenarioGeometry& g = world.geometry();
+  ASSERT_GT(g.frame_times.size(), 20u);
+  const Eigen::Vector3d target = world.placed_rock_surface().RockTop(0);
+  // The first frame is about 10 m from the target, the last within the standoff.
+  EXPECT_NEAR((g.site_from_rover.front().pose.translation - target).head<2>().norm(), 10.0, 0.5);
+  EXPECT_LT((g.site_from_rover.back().pose.translation - target).head<2>().norm(), 1.3);
+  const CameraSpec& narrow = s.cameras[2];
+  for (size_t i = 0; i < g.frame_times.size(); i += 5) {
+    const Rigid3d site_from_camera =
+        world.SiteFromCamera(narrow, g.site_from_rover[i].pose, g.mast_azimuth_rad[i], g.mast_elevation_rad[i]);
+    const auto px = narrow.intrinsics.Project(site_from_camera.Inverse() * target);
+    ASSERT_TRUE(px.has_value()) << i;
+    // The narrow camera sits on the head's boresight: the target stays at its centre.
+    EXPECT_LT((*px - Eigen::Vector2d(319.5, 239.5)).norm(), 1e-6) << "frame " << i;
+  }
+}
+
+TEST(Scenarios, BadNamesAndOptionsAreErrors) {
+  EXPECT_NE(testing::ErrorMessage([] { MakeScenario("moon", {}); }).find("--scenario"), std::string::npos);
+  ScenarioOverrides o;
+  o.resolution = "640by480";
+  EXPECT_NE(testing::ErrorMessage([&] { MakeScenario("lake-orbiter-transect", o); }).find("--resolution"),
+            std::string::npos);
+  o = {};
+  o.arc_deg = 300;
+  EXPECT_NE(testing::ErrorMessage([&] { MakeScenario("flat-arc", o); }).find("--arc-deg"), std::string::npos);
+  o = {};
+  o.illumination_change = 2.0;
+  EXPECT_NE(testing::ErrorMessage([&] { MakeScenario("tiny", o); }).find("--illumination-change"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace traverse::sim

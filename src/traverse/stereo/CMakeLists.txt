@@ -1,0 +1,10 @@
+traverse_module(stereo
+  SRCS
+    sparse_stereo.cc
+    triangulation.cc
+  DEPS
+    traverse_features
+  TESTS
+    sparse_stereo_test.cc
+    triangulation_test.cc
+)

@@ -1,0 +1,257 @@
+#include "traverse/stereo/sparse_stereo.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <opencv2/imgproc.hpp>
+
+#include "traverse/util/error.h"
+
+namespace traverse {
+namespace {
+
+cv::Mat ToFloat(const cv::Mat& image) {
+  if (image.type() == CV_32FC1) return image;
+  cv::Mat f;
+  image.convertTo(f, CV_32F);
+  return f;
+}
+
+// Catmull–Rom (Keys, a = -0.5) weights for a sample at fractional offset t.
+inline void CubicWeights(double t, double w[4]) {
+  const double t2 = t * t, t3 = t2 * t;
+  w[0] = -0.5 * t3 + t2 - 0.5 * t;
+  w[1] = 1.5 * t3 - 2.5 * t2 + 1.0;
+  w[2] = -1.5 * t3 + 2.0 * t2 + 0.5 * t;
+  w[3] = 0.5 * t3 - 0.5 * t2;
+}
+
+// A w×h window of a CV_32F image centred on (cx, cy), bicubic in double
+// precision. Bilinear sampling low-passes fractional positions more than
+// integer ones and biases sub-pixel disparities by a few hundredths of a
+// pixel; cv::remap quantises positions to 1/32 px. Rows and columns outside
+// the image are clamped.
+cv::Mat SampleWindow(const cv::Mat& image, double cx, double cy, int w, int h) {
+  const double x0 = cx - 0.5 * (w - 1), y0 = cy - 0.5 * (h - 1);
+  const int ix = static_cast<int>(std::floor(x0)), iy = static_cast<int>(std::floor(y0));
+  double wx[4], wy[4];
+  CubicWeights(x0 - ix, wx);
+  CubicWeights(y0 - iy, wy);
+  auto clamp_row = [&](int r) { return std::clamp(r, 0, image.rows - 1); };
+  auto clamp_col = [&](int c) { return std::clamp(c, 0, image.cols - 1); };
+  // Horizontal pass over the h + 3 source rows, then vertical.
+  cv::Mat tmp(h + 3, w, CV_64F);
+  for (int r = 0; r < h + 3; ++r) {
+    const float* src = image.ptr<float>(clamp_row(iy - 1 + r));
+    double* dst = tmp.ptr<double>(r);
+    for (int c = 0; c < w; ++c) {
+      const int base = ix - 1 + c;
+      dst[c] = wx[0] * src[clamp_col(base)] + wx[1] * src[clamp_col(base + 1)] + wx[2] * src[clamp_col(base + 2)] +
+               wx[3] * src[clamp_col(base + 3)];
+    }
+  }
+  cv::Mat out(h, w, CV_32F);
+  for (int r = 0; r < h; ++r) {
+    float* dst = out.ptr<float>(r);
+    const double* s0 = tmp.ptr<double>(r);
+    const double* s1 = tmp.ptr<double>(r + 1);
+    const double* s2 = tmp.ptr<double>(r + 2);
+    const double* s3 = tmp.ptr<double>(r + 3);
+    for (int c = 0; c < w; ++c) dst[c] = static_cast<float>(wy[0] * s0[c] + wy[1] * s1[c] + wy[2] * s2[c] + wy[3] * s3[c]);
+  }
+  return out;
+}
+
+// ZNCC of `templ` along a horizontal strip of `image` centred on row y:
+// candidate k sits at x = x_first + k. Empty if the strip leaves the image.
+cv::Mat CorrelateAlongRow(const cv::Mat& image, const cv::Mat& templ, double x_first, double x_last, double y) {
+  const int r = templ.cols / 2;
+  const int n = static_cast<int>(std::floor(x_last - x_first + 1e-9)) + 1;
+  if (n < 1) return {};
+  const double strip_left = x_first - r, strip_right = x_first + (n - 1) + r;
+  if (strip_left < 0 || strip_right > image.cols - 1 || y - r < 0 || y + r > image.rows - 1) return {};
+  // The coarse search samples bilinearly (fast); RefineSubpixel removes its bias.
+  cv::Mat strip;
+  cv::getRectSubPix(image, cv::Size(n + 2 * r, 2 * r + 1),
+                    cv::Point2f(static_cast<float>(0.5 * (strip_left + strip_right)), static_cast<float>(y)), strip,
+                    CV_32F);
+  cv::Mat scores;
+  cv::matchTemplate(strip, templ, scores, cv::TM_CCOEFF_NORMED);
+  return scores;  // 1 × n
+}
+
+struct Peak {
+  int index = -1;
+  double score = -2.0;
+  double second = -2.0;  // best score outside index ± 1
+  double offset = 0.0;   // sub-pixel parabola offset in [-0.5, 0.5]
+};
+
+Peak FindPeak(const cv::Mat& scores) {
+  Peak p;
+  const float* s = scores.ptr<float>(0);
+  const int n = scores.cols;
+  for (int k = 0; k < n; ++k) {
+    if (std::isfinite(s[k]) && s[k] > p.score) {
+      p.score = s[k];
+      p.index = k;
+    }
+  }
+  if (p.index < 0) return p;
+  for (int k = 0; k < n; ++k) {
+    if (std::abs(k - p.index) > 1 && std::isfinite(s[k])) p.second = std::max(p.second, static_cast<double>(s[k]));
+  }
+  if (p.index > 0 && p.index < n - 1) {
+    const double a = s[p.index - 1], b = s[p.index], c = s[p.index + 1];
+    const double denom = a - 2 * b + c;
+    if (denom < 0) p.offset = std::clamp(0.5 * (a - c) / denom, -0.5, 0.5);
+  }
+  return p;
+}
+
+// Refines the right x of a match by Gauss–Newton on the sum of squared
+// differences of the zero-mean, unit-variance windows (1-D Lucas–Kanade):
+// removes the bias of the parabola fit towards integer disparities.
+double RefineSubpixel(const cv::Mat& right, const cv::Mat& templ, double x, double y) {
+  const int r = templ.cols / 2;
+  cv::Scalar t_mean, t_std;
+  cv::meanStdDev(templ, t_mean, t_std);
+  const cv::Mat t = (templ - t_mean[0]) / std::max(t_std[0], 1e-6);
+  for (int iteration = 0; iteration < 5; ++iteration) {
+    if (x - r - 1 < 0 || x + r + 1 > right.cols - 1) return x;
+    // One extra column each side for central differences.
+    const cv::Mat wide = SampleWindow(right, x, y, 2 * r + 3, 2 * r + 1);
+    const cv::Mat w = wide(cv::Rect(1, 0, 2 * r + 1, 2 * r + 1));
+    cv::Scalar w_mean, w_std;
+    cv::meanStdDev(w, w_mean, w_std);
+    const double scale = 1.0 / std::max(w_std[0], 1e-6);
+    double num = 0.0, den = 0.0;
+    for (int row = 0; row < w.rows; ++row) {
+      const float* pw = wide.ptr<float>(row);
+      const float* pt = t.ptr<float>(row);
+      for (int col = 0; col < w.cols; ++col) {
+        const double g = 0.5 * (pw[col + 2] - pw[col]) * scale;
+        const double e = pt[col] - (pw[col + 1] - w_mean[0]) * scale;
+        num += g * e;
+        den += g * g;
+      }
+    }
+    if (den <= 0) return x;
+    const double step = std::clamp(num / den, -0.5, 0.5);
+    x += step;
+    if (std::abs(step) < 1e-4) break;
+  }
+  return x;
+}
+
+}  // namespace
+
+void SparseStereoOptions::Bind(OptionsBinder& b) {
+  b.Add("stereo-window-radius", &window_radius, "half size of the stereo correlation window [px]");
+  b.Add("stereo-min-disparity", &min_disparity, "smallest disparity searched [px]");
+  b.Add("stereo-max-disparity", &max_disparity, "largest disparity searched [px]");
+  b.Add("stereo-vertical-search", &vertical_search, "rows searched above and below the epipolar line");
+  b.Add("stereo-min-correlation", &min_correlation, "minimum normalised cross-correlation of a stereo match");
+  b.Add("stereo-max-lr-difference", &max_left_right_difference, "left-right consistency tolerance [px]");
+}
+
+void SparseStereoOptions::Check() const {
+  if (window_radius < 2 || window_radius > 15) throw Error("--stereo-window-radius", "", "2..15 px");
+  if (!(min_disparity >= 0 && min_disparity < max_disparity && max_disparity <= 1000)) {
+    throw Error("--stereo-min-disparity", "", "0 <= min < max <= 1000 px");
+  }
+  if (vertical_search < 0 || vertical_search > 3) throw Error("--stereo-vertical-search", "", "0..3 rows");
+  if (!(min_correlation >= -1 && min_correlation <= 1)) throw Error("--stereo-min-correlation", "", "a value in [-1, 1]");
+  if (!(min_peak_margin >= 0 && min_peak_margin <= 1)) throw Error("stereo min_peak_margin", "", "a value in [0, 1]");
+  if (!(max_left_right_difference > 0)) throw Error("--stereo-max-lr-difference", "", "a positive tolerance in px");
+  if (!(min_window_stddev >= 0)) throw Error("stereo min_window_stddev", "", "a non-negative value");
+}
+
+std::vector<StereoCorrespondence> MatchSparseStereo(const cv::Mat& left_in, const cv::Mat& right_in,
+                                                    const std::vector<Eigen::Vector2d>& left_points,
+                                                    const SparseStereoOptions& options) {
+  options.Check();
+  if (left_in.size() != right_in.size() || left_in.channels() != 1 || right_in.channels() != 1) {
+    throw Error("stereo pair", "images", "two single-channel images of the same size");
+  }
+  const cv::Mat left = ToFloat(left_in), right = ToFloat(right_in);
+  const int r = options.window_radius;
+  const cv::Size window(2 * r + 1, 2 * r + 1);
+  const int d_min = static_cast<int>(std::ceil(options.min_disparity));
+  const int d_max = static_cast<int>(std::floor(options.max_disparity));
+
+  std::vector<StereoCorrespondence> out(left_points.size());
+  for (size_t i = 0; i < left_points.size(); ++i) {
+    StereoCorrespondence& c = out[i];
+    const double u = left_points[i].x(), v = left_points[i].y();
+    c.left = left_points[i];
+    if (u - r < 0 || u + r > left.cols - 1 || v - r - options.vertical_search < 0 ||
+        v + r + options.vertical_search > left.rows - 1) {
+      c.reject_reason = "border";
+      continue;
+    }
+    const cv::Mat templ = SampleWindow(left, u, v, window.width, window.height);
+    cv::Scalar mean, stddev;
+    cv::meanStdDev(templ, mean, stddev);
+    if (stddev[0] < options.min_window_stddev) {
+      c.reject_reason = "texture";
+      continue;
+    }
+    // Right candidates at x = u - d for integer d in [d_lo, d_hi], inside the image.
+    const int d_hi = std::min(d_max, static_cast<int>(std::floor(u - r)));
+    const int d_lo = std::max(d_min, static_cast<int>(std::ceil(u + r - (right.cols - 1))));
+    if (d_hi - d_lo < 2) {
+      c.reject_reason = "border";
+      continue;
+    }
+    Peak best;
+    int best_dy = 0;
+    for (int dy = -options.vertical_search; dy <= options.vertical_search; ++dy) {
+      const cv::Mat scores = CorrelateAlongRow(right, templ, u - d_hi, u - d_lo, v + dy);
+      if (scores.empty()) continue;
+      const Peak p = FindPeak(scores);
+      if (p.score > best.score) {
+        best = p;
+        best_dy = dy;
+      }
+    }
+    if (best.index < 0) {
+      c.reject_reason = "border";
+      continue;
+    }
+    c.correlation = best.score;
+    if (best.score < options.min_correlation) {
+      c.reject_reason = "correlation";
+      continue;
+    }
+    if (best.score - best.second < options.min_peak_margin) {
+      c.reject_reason = "ambiguous";
+      continue;
+    }
+    const double x_right = RefineSubpixel(right, templ, u - d_hi + best.index + best.offset, v + best_dy);
+    c.right = Eigen::Vector2d(x_right, v + best_dy);
+    c.disparity = u - x_right;
+    if (c.disparity < options.min_disparity || c.disparity > options.max_disparity) {
+      c.reject_reason = "border";
+      continue;
+    }
+    if (std::isfinite(options.max_left_right_difference)) {
+      // Back from the right point into the left image, around u.
+      const cv::Mat back_templ = SampleWindow(right, x_right, c.right.y(), window.width, window.height);
+      const double reach = std::ceil(options.max_left_right_difference) + 2.0;
+      const double x0 = std::max<double>(r, u - reach), x1 = std::min<double>(left.cols - 1 - r, u + reach);
+      // Candidates on the same sub-pixel grid as u.
+      const double first = u - std::floor(u - x0);
+      const cv::Mat back = CorrelateAlongRow(left, back_templ, first, x1, v);
+      const Peak pb = back.empty() ? Peak{} : FindPeak(back);
+      if (pb.index < 0 || std::abs(first + pb.index + pb.offset - u) > options.max_left_right_difference) {
+        c.reject_reason = "left-right";
+        continue;
+      }
+    }
+    c.valid = true;
+  }
+  return out;
+}
+
+}  // namespace traverse
