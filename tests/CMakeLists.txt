@@ -3,6 +3,7 @@
 add_executable(traverse_e2e_test
   cli_eval_test.cc
   cli_info_test.cc
+  cli_odometry_test.cc
   cli_support.cc
 )
 target_link_libraries(traverse_e2e_test PRIVATE traverse traverse_test_support GTest::gtest_main)

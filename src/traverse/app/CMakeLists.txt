@@ -4,9 +4,10 @@ traverse_module(app
     demo_command.cc
     eval_command.cc
     info_command.cc
+    odometry_command.cc
     simulate_command.cc
   DEPS
-    traverse_sim
+    traverse_sim traverse_odometry
 )
 target_compile_definitions(traverse_app PRIVATE TRAVERSE_DEFAULT_DATA_DIR="${TRAVERSE_DATA_DIR}")
 

@@ -27,6 +27,7 @@ void AddCommonOptions(CLI::App& cli, std::string* log_level);
 int RunEval(int argc, char** argv);
 int RunDemo(int argc, char** argv);
 int RunInfo(int argc, char** argv);
+int RunOdometry(int argc, char** argv);
 int RunSimulate(int argc, char** argv);
 
 }  // namespace traverse::app

@@ -18,6 +18,8 @@ struct CommandEntry {
 constexpr CommandEntry kCommands[] = {
     {"simulate", "synthetic Mars-analogue traverse with full ground truth (images, IMU, wheels, GPR, orbital)",
      traverse::app::RunSimulate},
+    {"odometry", "the rover's trajectory from stereo visual odometry or wheel + gyro dead reckoning",
+     traverse::app::RunOdometry},
     {"eval", "ATE / RPE / % of distance / KITTI segment errors of a trajectory against ground truth",
      traverse::app::RunEval},
     {"info", "describe a dataset folder, PDS3 camera product or trajectory (validating it)",

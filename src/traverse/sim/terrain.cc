@@ -260,6 +260,20 @@ inline bool Outranks(const Terrain::RockShape& a, const Terrain::RockShape& b) {
   return a.diameter > b.diameter || (a.diameter == b.diameter && a.id > b.id);
 }
 
+// The rock-free ground (U − T + N, with gradient) at the hit the calling
+// thread's last IntersectRay returned, keyed by terrain and point: the
+// renderer asks for the normal at exactly that point next, and the march
+// has just evaluated it. HeightAndGradient adds the rocks itself, so a hit
+// gives the same bits as a fresh evaluation (where no trough reaches a bin,
+// T is exactly 0 whichever flag the march used).
+struct GroundCache {
+  uint64_t terrain = 0;  // Terrain::id_; 0: empty
+  double x = 0.0, y = 0.0;
+  NoiseSample ground;
+};
+thread_local GroundCache t_ground_cache;
+std::atomic<uint64_t> g_next_terrain_id{1};
+
 Rock ToRock(const Terrain::RockShape& r) {
   Rock out;
   out.center = {r.cx, r.cy};
@@ -353,6 +367,7 @@ double Terrain::ProfileCurvatureConstant(int shape) { return Constants().k2[stat
 
 Terrain::Terrain(const TerrainOptions& options) : options_(options) {
   options_.Check();
+  id_ = g_next_terrain_id.fetch_add(1, std::memory_order_relaxed);
   const TerrainOptions& o = options_;
   const bool polygons = o.kind == TerrainKind::kPolygons;
 
@@ -762,7 +777,14 @@ NoiseSample Terrain::HeightAndGradient(double x, double y) const {
   const int bi = std::clamp(static_cast<int>(std::floor((x - tile->x0) / kBinSize)), 0, kBinsPerTile - 1);
   const int bj = std::clamp(static_cast<int>(std::floor((y - tile->y0) / kBinSize)), 0, kBinsPerTile - 1);
   const Bin& bin = tile->bins[static_cast<size_t>(bj * kBinsPerTile + bi)];
-  return Evaluate(x, y, bin.troughs, tile->rocks.data(), tile->bin_rocks.data() + bin.begin, static_cast<int>(bin.count));
+  const GroundCache& cache = t_ground_cache;
+  NoiseSample s = cache.terrain == id_ && cache.x == x && cache.y == y ? cache.ground
+                                                                       : Evaluate(x, y, bin.troughs, nullptr, nullptr, 0);
+  // As in Evaluate: rocks do not overlap, so at most one adds.
+  for (uint32_t k = 0; k < bin.count; ++k) {
+    if (AddRock(tile->rocks[tile->bin_rocks[bin.begin + k]], x, y, &s)) break;
+  }
+  return s;
 }
 
 double Terrain::Height(double x, double y) const { return HeightAndGradient(x, y).value; }
@@ -1069,10 +1091,25 @@ const Terrain::Tile* Terrain::BuildTile(int64_t ti, int64_t tj) const {
             const Edge& e = edges_[edge_cell_items_[k]];
             const Eigen::Vector2d c(cx, cy);
             const double along = std::clamp((c - e.a).dot(e.dir), 0.0, e.length);
-            if ((c - (e.a + along * e.dir)).norm() >= e.half_width + r) continue;
+            const double dist = (c - (e.a + along * e.dir)).norm();
+            if (dist >= e.half_width + r) continue;
             ++active;
-            trough_slope = std::max(trough_slope, e.slope);
-            trough_curv = std::max(trough_curv, e.curvature);
+            // Bounds of the profile v = d (1 − u)², u = a x², a = 1/R², over
+            // the distances x ∈ [dist − r, dist + r] the bin can have (dist is
+            // 1-Lipschitz), instead of over the whole cross-section:
+            // |v′| = 4adx(1 − u), largest at u = 1/3; the Hessian has the
+            // eigenvalues v″ = −4ad(1 − 3u) and (end caps) v′/x = −4ad(1 − u).
+            // (r_grown: the half-diagonal of the bin grown by the margin, >= r.)
+            const double r_grown = std::sqrt(2.0) * (0.5 * kBinSize + m);
+            const double x_lo = std::max(0.0, dist - r_grown), x_hi = std::min(e.half_width, dist + r_grown);
+            const double u_lo = e.inv_r2 * x_lo * x_lo, u_hi = e.inv_r2 * x_hi * x_hi;
+            const double x_peak = std::clamp(e.half_width / std::sqrt(3.0), x_lo, x_hi);
+            const double k4 = 4.0 * e.depth * e.inv_r2;
+            const double slope_e = 1.01 * k4 * x_peak * (1.0 - e.inv_r2 * x_peak * x_peak);
+            const double curv_e =
+                1.01 * k4 * std::max({std::abs(1.0 - 3.0 * u_lo), std::abs(1.0 - 3.0 * u_hi), 1.0 - u_lo});
+            trough_slope = std::max(trough_slope, std::min(e.slope, slope_e));
+            trough_curv = std::max(trough_curv, std::min(e.curvature, curv_e));
             trough_scale = std::max(trough_scale, e.curvature_scale);
           }
         }
@@ -1090,18 +1127,44 @@ const Terrain::Tile* Terrain::BuildTile(int64_t ti, int64_t tj) const {
       // over the bin's disc; whichever has the lower maximum.
       NoiseSample plane = Undulation(cx, cy);
       double lift = 0.5 * undulation_curvature_ * r * r;
+      double smooth_max = kInf;  // a bound of S over the bin from the samples below
       if (active > 0) {
         const NoiseSample sm = Smooth(cx, cy);
-        const double sm_lift = 0.5 * (undulation_curvature_ + trough_curv) * r * r;
+        const double ms = undulation_curvature_ + trough_curv;
+        const double sm_lift = 0.5 * ms * r * r;
         if (sm.value + sm.gradient.norm() * r + sm_lift < plane.value + plane.gradient.norm() * r + lift) {
           plane = sm;
           lift = sm_lift;
         }
+        // Trough curvature makes M r²/2 large (decimetres), so rays would
+        // start marching far above the floor. Tighter: the tangent plane at
+        // the centre raised by the largest excess of S over it on kSub²
+        // sub-cells (centre q, half-diagonal ρ), each bounded by its own
+        // Taylor expansion: S − P <= (S − P)(q) + |∇S(q) − ∇P| ρ + M ρ²/2.
+        constexpr int kSub = 4;
+        const double side = (bx1 - bx0) / kSub;
+        const double rho = 0.5 * std::sqrt(2.0) * side;
+        double excess = -kInf, sampled_max = -kInf;
+        for (int sj = 0; sj < kSub; ++sj) {
+          for (int si = 0; si < kSub; ++si) {
+            const double qx = bx0 + (si + 0.5) * side, qy = by0 + (sj + 0.5) * side;
+            const NoiseSample sq = Smooth(qx, qy);
+            const double rem = 0.5 * ms * rho * rho;
+            const double p = sm.value + sm.gradient.x() * (qx - cx) + sm.gradient.y() * (qy - cy);
+            excess = std::max(excess, sq.value - p + (sq.gradient - sm.gradient).norm() * rho + rem);
+            sampled_max = std::max(sampled_max, sq.value + sq.gradient.norm() * rho + rem);
+          }
+        }
+        if (sm.value + sm.gradient.norm() * r + excess < plane.value + plane.gradient.norm() * r + lift) {
+          plane = sm;
+          lift = excess;
+        }
+        smooth_max = sampled_max;
       }
       bin.plane_z = plane.value + lift + roughness_bound_ + 1e-9;
       bin.plane_gx = plane.gradient.x();
       bin.plane_gy = plane.gradient.y();
-      bin.ground_z_max = bin.plane_z + plane.gradient.norm() * r;
+      bin.ground_z_max = std::min(bin.plane_z + plane.gradient.norm() * r, smooth_max + roughness_bound_ + 1e-9);
       bin.z_max = bin.ground_z_max + rock_top;
       const double slope = undulation_slope_ + roughness_.SlopeBound() + trough_slope;
       const double curv = undulation_curvature_ + roughness_.CurvatureBound() + trough_curv;
@@ -1155,7 +1218,20 @@ std::optional<double> Terrain::Cast(const Eigen::Vector3d& origin, const Eigen::
   };
   if (!slab(ox, dx, X0, X1) || !slab(oy, dy, Y0, Y1)) return std::nullopt;
   if (dz >= 0.0 && oz + dz * t0 > global_z_max_) return std::nullopt;
-  if (t0 == 0.0 && oz <= global_z_max_ && oz - Height(ox, oy) < 0.0) {
+  // Is the origin below the surface? Not if it is above its bin's bound
+  // (camera rays, and shadow rays leaving a rock's flank), which saves an evaluation.
+  const auto origin_below = [&] {
+    const int64_t ti = static_cast<int64_t>(std::floor((ox - x0_) / kTileSize));
+    const int64_t tj = static_cast<int64_t>(std::floor((oy - y0_) / kTileSize));
+    if (ti >= 0 && tj >= 0 && ti < num_tiles_x_ && tj < num_tiles_y_) {
+      const Tile* tile = GetTile(ti, tj);
+      const int bi = std::clamp(static_cast<int>(std::floor((ox - tile->x0) / kBinSize)), 0, kBinsPerTile - 1);
+      const int bj = std::clamp(static_cast<int>(std::floor((oy - tile->y0) / kBinSize)), 0, kBinsPerTile - 1);
+      if (oz > tile->bins[static_cast<size_t>(bj * kBinsPerTile + bi)].z_max) return false;
+    }
+    return oz - Height(ox, oy) < 0.0;
+  };
+  if (t0 == 0.0 && oz <= global_z_max_ && origin_below()) {
     if constexpr (kShadow) return 0.0;  // below the surface: in the dark
     return std::nullopt;
   }
@@ -1163,6 +1239,8 @@ std::optional<double> Terrain::Cast(const Eigen::Vector3d& origin, const Eigen::
   std::optional<double> hit;
 
   const Tile* current_tile = nullptr;  // the tile being visited
+  // The rock-free ground at the last march evaluation, and at the hit.
+  NoiseSample march_ground, hit_ground;
 
   // Certified march of f = z − (ground [+ one rock]) over [ta, tb] with
   // bounds (slope, curv_h) of that function's horizontal gradient and
@@ -1179,7 +1257,13 @@ std::optional<double> Terrain::Cast(const Eigen::Vector3d& origin, const Eigen::
     const double lip = std::abs(dz) + slope * hd;
     const double curv = curv_h * hd * hd;
     const auto eval = [&](double t, double* f, double* fp) {
-      const NoiseSample h = Evaluate(ox + dx * t, oy + dy * t, troughs, rocks, idx, count);
+      // Evaluate's arithmetic, with the rock-free part kept for the normal.
+      const double x = ox + dx * t, y = oy + dy * t;
+      NoiseSample h = Evaluate(x, y, troughs, nullptr, nullptr, 0);
+      if constexpr (!kShadow) march_ground = h;
+      for (int k = 0; k < count; ++k) {
+        if (AddRock(rocks[idx[k]], x, y, &h)) break;
+      }
       *f = oz + dz * t - h.value;
       *fp = dz - h.gradient.x() * dx - h.gradient.y() * dy;
     };
@@ -1198,6 +1282,8 @@ std::optional<double> Terrain::Cast(const Eigen::Vector3d& origin, const Eigen::
           continue;
         }
         if (f2 >= -kHitTolerance) return t_try;
+        // A shadow ray only needs to know that a root exists: the sign change proves it.
+        if constexpr (kShadow) return t_try;
         // Unique root in (t, t_try): Newton from the better end, bisection if it leaves the bracket.
         double lo = t, hi = t_try, x = t_try, fx = f2, fpx = fp2;
         for (int it = 0; it < 100; ++it) {
@@ -1274,6 +1360,7 @@ std::optional<double> Terrain::Cast(const Eigen::Vector3d& origin, const Eigen::
               static_cast<double>(bin.curvature) + rock.curvature_bound, lo, hi);
     if (!r || *r > *t_end) return false;
     *t_end = *r;
+    hit_ground = march_ground;
     return true;
   };
 
@@ -1300,26 +1387,64 @@ std::optional<double> Terrain::Cast(const Eigen::Vector3d& origin, const Eigen::
                  return visit(tile->bins[static_cast<size_t>(bj * kBinsPerTile + bi)], tc, td);
                });
     };
-    double t_ground = kInf, slope = 0.0, curv = 0.0;
-    bool troughs = false;
+    // The runs of the tile segment where the ray is at or below the ground
+    // bounding plane of the bin it crosses: elsewhere the ray is above the
+    // rock-free ground, so the ground march covers only these runs, each
+    // with the largest bounds of the bins it spans (a run ends where the
+    // ray rises above a plane, as shadow rays leaving the ground do within
+    // a centimetre or two, or where it passes over a bump).
+    struct Run {
+      double ta, tb, slope, curv;
+      bool troughs;
+    };
+    std::array<Run, 2 * kBinsPerTile> runs;
+    int num_runs = 0;
     walk(tb, [&](const Bin& bin, double tc, double td) {
-      if (t_ground == kInf && std::min(oz + dz * tc, oz + dz * td) <= bin.ground_z_max) {
-        const double t_in = plane_cross(bin, 0.0, tc);
-        if (t_in <= td) t_ground = t_in;
+      if (std::min(oz + dz * tc, oz + dz * td) > bin.ground_z_max) return false;
+      const double t_in = plane_cross(bin, 0.0, tc);
+      if (!(t_in <= td)) return false;
+      // Where the ray rises above the plane again (the plane along the ray
+      // is a + b t); padded outward, which only lengthens the march.
+      double t_out = td;
+      {
+        const int64_t k = static_cast<int64_t>(&bin - tile->bins.data());
+        const double cx = tile->x0 + (k % kBinsPerTile + 0.5) * kBinSize;
+        const double cy = tile->y0 + (k / kBinsPerTile + 0.5) * kBinSize;
+        const double a = bin.plane_z + bin.plane_gx * (ox - cx) + bin.plane_gy * (oy - cy);
+        const double b = bin.plane_gx * dx + bin.plane_gy * dy;
+        if (dz - b > 0.0) {
+          const double t_up = (a - oz) / (dz - b);
+          t_out = std::min(td, std::max(t_in, t_up + 1e-9 * (1.0 + std::abs(t_up))));
+        }
       }
-      if (t_ground != kInf) {
-        troughs = troughs || bin.troughs;
-        slope = std::max(slope, static_cast<double>(bin.slope));
-        curv = std::max(curv, static_cast<double>(bin.curvature));
+      if (num_runs == static_cast<int>(runs.size()) || (num_runs > 0 && t_in <= runs[num_runs - 1].tb)) {
+        // Contiguous with the previous run (or, never in practice, out of room): extend it.
+        Run& r = runs[num_runs - 1];
+        r.tb = std::max(r.tb, num_runs == static_cast<int>(runs.size()) ? td : t_out);
+        r.slope = std::max(r.slope, static_cast<double>(bin.slope));
+        r.curv = std::max(r.curv, static_cast<double>(bin.curvature));
+        r.troughs = r.troughs || bin.troughs;
+      } else {
+        runs[num_runs++] = {t_in, t_out, static_cast<double>(bin.slope), static_cast<double>(bin.curvature),
+                            bin.troughs};
       }
       return false;
     });
     double t_end = tb;
     bool found = false;
-    if (t_ground <= tb) {
-      if (const std::optional<double> r = march(troughs, nullptr, nullptr, 0, slope, curv, t_ground, tb)) {
-        t_end = *r;
+    for (int k = 0; k < num_runs; ++k) {
+      const Run& r = runs[k];
+      if (const std::optional<double> root = march(r.troughs, nullptr, nullptr, 0, r.slope, r.curv, r.ta, r.tb)) {
+        t_end = *root;
+        hit_ground = march_ground;
         found = true;
+        break;
+      }
+    }
+    if constexpr (kShadow) {
+      if (found) {
+        hit = t_end;
+        return true;
       }
     }
     walk(t_end, [&](const Bin& bin, double tc, double td) {
@@ -1327,6 +1452,7 @@ std::optional<double> Terrain::Cast(const Eigen::Vector3d& origin, const Eigen::
       for (uint32_t k = 0; k < bin.count; ++k) {
         if (march_rock(tile, bin, tile->bin_rocks[bin.begin + k], tc, td, &t_end)) {
           found = true;
+          if constexpr (kShadow) return true;  // any root will do
         }
       }
       return false;
@@ -1341,6 +1467,9 @@ std::optional<double> Terrain::Cast(const Eigen::Vector3d& origin, const Eigen::
                     (bj + 1) * kTilesPerBlock, ox, oy, dx, dy, ta, tb, visit_tile);
   };
   WalkGrid(x0_, y0_, kBlockSize, 0, num_blocks_x_, 0, num_blocks_y_, ox, oy, dx, dy, t0, t1, visit_block);
+  if constexpr (!kShadow) {
+    if (hit) t_ground_cache = {id_, ox + dx * *hit, oy + dy * *hit, hit_ground};
+  }
   return hit;
 }
 

@@ -51,10 +51,17 @@
 // passing over a tile never build it) and per 25 cm bin of a tile (built
 // lazily and thread-safely on first use; content independent of the thread
 // that builds it: bounding planes of the rock-free ground, slope/curvature
-// bounds, the rocks touching the bin). The ray walks blocks, tiles and bins
+// bounds, the rocks touching the bin; where troughs reach a bin, its plane
+// is raised by the excess of the smooth part over it, bounded on 4 × 4
+// sub-cells, and the trough slope/curvature bounds are taken over the
+// distances to each trough the bin can have, since the curvature term over
+// a whole bin is decimetres). The ray walks blocks, tiles and bins
 // (Amanatides & Woo, "A fast voxel traversal algorithm", Eurographics 1987)
 // and skips every cell it passes above. In a tile it marches the rock-free
-// ground once, then each rock whose bounding circle it crosses low enough
+// ground over the runs of bins where the ray is below the bins' bounding
+// planes (so a shadow ray leaving the ground, or a ray passing over a bump,
+// stops marching as soon as it is above them), then each rock whose bounding
+// circle it crosses low enough
 // (kept rocks' circles do not overlap, so there Height = ground + R_k); the
 // earliest root wins. Each march takes certified steps from above the surface:
 // with f > 0, slope f′ and |f″| <= M, no root lies closer than the first
@@ -63,7 +70,9 @@
 // decreasing there), a sign change then bracketing the unique root for a
 // safeguarded Newton–bisection. Cf. Hart, "Sphere tracing", The Visual
 // Computer 1996 (Lipschitz stepping), and Kalra & Barr, SIGGRAPH 1989
-// (guaranteed ray intersection with implicit surfaces).
+// (guaranteed ray intersection with implicit surfaces). Occluded only needs
+// a yes/no: it stops at the first sign change (which proves a root) without
+// refining it, and at the first tile with any root.
 //
 // The tile cache grows with the area seen (about 15 kB per 4 m² tile; a
 // 640×480 view to a 400 m horizon builds ~20 000 tiles, ~350 MB, mostly for
@@ -173,7 +182,9 @@ class Terrain : public Surface {
   // Rocks whose footprint's bounding circle (radius = semi-major axis) meets
   // the disc of `radius` metres around (x, y); generated locally.
   std::vector<Rock> RocksNear(double x, double y, double radius) const;
-  // Height and its gradient (the visible surface).
+  // Height and its gradient (the visible surface). At the point the calling
+  // thread's last IntersectRay hit, the rock-free part the march evaluated
+  // there is reused (same bits), so Normal at a hit costs no noise evaluation.
   NoiseSample HeightAndGradient(double x, double y) const;
   // Depression of the smooth surface due to troughs at (x, y) [m], >= 0: T above.
   double TroughDepth(double x, double y) const;
@@ -237,6 +248,7 @@ class Terrain : public Surface {
   double CandidateDensity(double* candidate_exponent) const;
 
   TerrainOptions options_;
+  uint64_t id_ = 0;  // unique per Terrain object, keys the per-thread hit cache (terrain.cc)
   // Domain: bounds + margin, snapped outward to the 16 m block grid.
   double x0_ = 0.0, y0_ = 0.0;
   int64_t num_blocks_x_ = 0, num_blocks_y_ = 0;

@@ -1,0 +1,149 @@
+// Stereo visual odometry from images, as flown on Mars rovers (Maimone,
+// Cheng & Matthies, "Two years of visual odometry on the Mars Exploration
+// Rovers", JFR 24(3), 2007; Matthies & Shafer, "Error modeling in stereo
+// navigation", IEEE J. Robotics & Automation 3(3), 1987):
+//
+//   1. features in the rectified left image (SURF by default; SIFT or ORB),
+//      bucketed so they spread over the image;
+//   2. stereo: each feature found in the right image along its epipolar row
+//      (ZNCC search over the disparity range, left-right check, sub-pixel
+//      refinement; stereo/sparse_stereo.h), or by descriptor matching within
+//      the epipolar band (`stereo_matching = "descriptor"`);
+//   3. temporal: the previous frame's stereo features matched to the
+//      current ones by descriptor (ratio test, mutual check), within a radius
+//      of where the motion prior puts them when one is given;
+//   4. the step: triangulation with a 3x3 covariance per point, RANSAC on
+//      3-D-3-D correspondences with the 3-point solver, and the
+//      maximum-likelihood alignment weighted by each point's inverse
+//      covariance (odometry/motion_estimation.h), with its 6x6 covariance.
+//
+//   StereoVisualOdometry vo(rectified_geometry, StereoVoOptions{});
+//   StereoVoStep first = vo.Process(0, left0, right0);         // no motion yet
+//   StereoVoStep step  = vo.Process(1, left1, right1, prior);  // ref_from_cur prior, optional
+//   if (step.ok) cam0_from_cam1 = step.motion;                  // step.reference_id == 0
+//
+// Frames: every motion is ref_from_cur of the rectified left camera
+// (x right, y down, z forward): p_ref = motion * p_cur, where the reference
+// is the last frame that was analysed successfully (step.reference_id;
+// normally the previous frame). Images must already be rectified
+// (RectifiedStereo::RectifyImages) and 8-bit grey.
+//
+// A step that cannot be estimated (too few features, stereo points or
+// inliers; a black or duplicated frame) is reported with ok = false and a
+// reason; the caller falls back (odometry/vo_runner.h). A frame that has
+// enough stereo points becomes the reference for the next step even when
+// its own step failed; a black or duplicated frame never does, so the next
+// good frame is measured against the last good one.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core/mat.hpp>
+
+#include "traverse/features/feature.h"
+#include "traverse/features/matching.h"
+#include "traverse/geometry/rigid3.h"
+#include "traverse/odometry/motion_estimation.h"
+#include "traverse/stereo/sparse_stereo.h"
+#include "traverse/stereo/triangulation.h"
+
+namespace traverse {
+
+class OptionsBinder;
+
+struct StereoVoOptions {
+  std::string detector = "surf";           // surf | sift | orb
+  FeatureOptions features;                 // per-detector settings
+  BucketingOptions bucketing{.cell_width = 48, .cell_height = 48, .max_per_cell = 6};
+  std::string stereo_matching = "correlation";  // correlation | descriptor
+  SparseStereoOptions correlation;          // for stereo_matching = correlation
+  float stereo_max_row_difference_px = 1.5f;    // for stereo_matching = descriptor
+  MatchOptions stereo_descriptor_match{.max_ratio = 0.9f};
+  MatchOptions temporal_match{.max_ratio = 0.8f};
+  // Search radius around the motion prior's prediction [px]; without a
+  // prior the whole image is searched.
+  float prior_radius_px = 40.0f;
+  // Refine each temporal match by tracking the reference feature's patch
+  // into the current left image (pyramidal Lucas-Kanade started at the
+  // matched keypoint), then find the refined point again in the current
+  // right image. Detector positions repeat to a few tenths of a pixel
+  // between frames; the tracked patch lands on the same scene point to a
+  // few hundredths, which is what the motion's accuracy rests on.
+  bool refine_temporal = true;
+  // With a motion prior, track every reference stereo point into the
+  // current image by pyramidal Lucas-Kanade started at its predicted
+  // position, kept when tracking back lands within track_max_fb_error_px of
+  // where it started (Kalal et al., forward-backward error, ICPR 2010), and
+  // add the tracks to the descriptor matches: far more correspondences than
+  // detector repeatability alone gives over a long step.
+  bool track_with_prior = true;
+  int track_levels = 3;                  // pyramid levels above the base
+  float track_max_fb_error_px = 0.3f;
+  int refine_window_px = 11;         // LK window side [px], odd
+  float refine_max_shift_px = 2.0f;  // tracked point farther than this from the matched keypoint: dropped
+  StereoStepOptions step;
+  // A frame whose grey-level standard deviation is below this is "black"
+  // (or saturated, or a lens cap): the step fails without matching [DN].
+  double min_image_stddev = 2.0;
+  // Mean absolute difference below which two frames are the same image
+  // (a duplicated frame) [DN].
+  double duplicate_frame_mad = 0.05;
+
+  void Bind(OptionsBinder& binder);
+  void Check() const;  // throws Error naming the option
+};
+
+// What one call to Process() did.
+struct StereoVoStep {
+  bool ok = false;          // a motion was estimated
+  bool first = false;       // no reference frame yet: nothing to estimate
+  std::string reason;       // why not, when !ok and !first
+  int64_t reference_id = -1;  // the frame `motion` is relative to (-1: none)
+  bool became_reference = false;  // this frame is the reference for the next step
+  Rigid3d motion;           // ref_from_cur (rectified left camera), when ok
+  Matrix6d covariance = Matrix6d::Zero();  // of motion: left perturbation (ρ, φ) in the reference frame
+  int features = 0;         // detected in the left image (after bucketing)
+  int stereo_points = 0;    // of those, matched in the right image
+  int temporal_matches = 0; // matched to the reference frame's stereo points (descriptor + tracked)
+  int tracked = 0;          // of the reference points, found by tracking from the prior
+  int inliers = 0;
+  double rms_error_m = 0.0;
+  double chi2_per_dof = 0.0;
+  double ms_features = 0.0, ms_stereo = 0.0, ms_temporal = 0.0, ms_motion = 0.0, ms_total = 0.0;
+  nlohmann::json ToJson() const;
+};
+
+class StereoVisualOdometry {
+ public:
+  StereoVisualOdometry(const RectifiedGeometry& geometry, const StereoVoOptions& options);
+
+  // Adds rectified stereo frame `id`. `prior` (ref_from_cur), when given,
+  // restricts the temporal search; it is never returned as the motion.
+  StereoVoStep Process(int64_t id, const cv::Mat& left, const cv::Mat& right,
+                       const std::optional<Rigid3d>& prior = std::nullopt);
+  // Forgets the reference frame (the next Process() starts anew).
+  void Reset();
+  bool has_reference() const { return has_reference_; }
+  int64_t reference_id() const { return has_reference_ ? reference_.id : -1; }
+  const RectifiedGeometry& geometry() const { return geometry_; }
+
+ private:
+  struct FrameData {
+    Features features;                          // stereo-matched left features only
+    std::vector<StereoObservation> observations;  // one per feature
+    cv::Mat left;                               // for the duplicate test
+    int64_t id = -1;
+  };
+  FrameData Analyse(const cv::Mat& left, const cv::Mat& right, StereoVoStep* step) const;
+
+  RectifiedGeometry geometry_;
+  StereoVoOptions options_;
+  std::unique_ptr<FeatureExtractor> extractor_;
+  FrameData reference_;
+  bool has_reference_ = false;
+};
+
+}  // namespace traverse

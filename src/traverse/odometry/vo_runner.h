@@ -1,0 +1,77 @@
+// Odometry over a whole dataset: what `traverse odometry` runs.
+//
+//   OdometryRunOptions options;  options.method = "stereo";
+//   OdometryRun run = RunOdometry(ReadDataset(dir), options);
+//   WriteTumTrajectory(ws / "trajectory.tum", run.trajectory);  // world_from_rover, F0
+//   WriteJsonFile(ws / "odometry.json", run.report);
+//
+// Methods
+// - stereo: StereoVisualOdometry (stereo_vo.h) on the dataset's stereo pair,
+//   rectified with OpenCV when the rig is not already rectified. Each step's
+//   motion (rectified left camera) is taken to the rover frame through the
+//   camera's rover_from_camera at both frames (mast cameras included) and
+//   composed onto the reference frame's pose. The motion prior for the
+//   temporal search is the wheel + gyro dead reckoning when the dataset has
+//   wheels, else the previous step (constant velocity).
+// - deadreckoning: wheel odometry + gyro heading (dead_reckoning.h).
+//
+// Fallback. A VO step that fails (too few inliers, black, duplicated or
+// unreadable frame, ...) is replaced by the dead-reckoning motion over that
+// frame interval, or, without wheels, by the previous motion (constant
+// velocity); the frame is flagged in the report ("fallback") with the
+// reason, and `failed_steps` counts them. A missing image file or an
+// unusable calibration is bad input (traverse::Error), not a fallback.
+//
+// Devon Island match files (io/devon.h) have no images: RunDevonOdometry
+// estimates each step from the precomputed matches (motion_estimation.h).
+#pragma once
+
+#include <functional>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "traverse/geometry/trajectory.h"
+#include "traverse/io/dataset.h"
+#include "traverse/io/devon.h"
+#include "traverse/odometry/stereo_vo.h"
+
+namespace traverse {
+
+class OptionsBinder;
+
+struct OdometryRunOptions {
+  std::string method = "stereo";  // stereo | deadreckoning
+  StereoVoOptions stereo;
+  // Use wheels + gyro as the temporal matching prior and fallback when present.
+  bool dead_reckoning_prior = true;
+  // Process at most this many frames (0: all).
+  int max_frames = 0;
+
+  void Bind(OptionsBinder& binder);
+  void Check() const;  // throws Error naming the option
+};
+
+struct OdometryRun {
+  Trajectory trajectory;  // world_from_rover at every processed frame; F0 = the first frame's rover
+  nlohmann::json report;  // the content of odometry.json
+  int frames = 0;
+  int failed_steps = 0;
+  double distance_m = 0.0;
+  double mean_ms_per_frame = 0.0;
+};
+
+// Called after each frame with (frames done, frames total).
+using OdometryProgress = std::function<void(int, int)>;
+
+// Throws Error for bad input (no stereo pair, zero baseline, missing images,
+// no wheels for deadreckoning).
+OdometryRun RunOdometry(const Dataset& dataset, const OdometryRunOptions& options,
+                        const OdometryProgress& progress = {});
+
+// Step-by-step estimation from the Devon Island match files. Rover frame =
+// the rectified left camera (the files carry no mounting); the trajectory is
+// written with the first frame at t = 0 and frame k at t = k.
+OdometryRun RunDevonOdometry(const DevonSequence& sequence, const StereoStepOptions& options);
+
+}  // namespace traverse

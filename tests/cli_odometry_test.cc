@@ -1,0 +1,188 @@
+// `traverse odometry` end to end: stereo VO on a simulated traverse against
+// its ground truth, flagged fallbacks for corrupt frames, the real Devon
+// Island matches, and bad input -> one line, exit 2.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "cli_support.h"
+#include "test_support.h"
+#include "traverse/io/dataset.h"
+#include "traverse/io/json_file.h"
+#include "traverse/io/trajectory_io.h"
+#include "traverse/util/text.h"
+
+namespace traverse {
+namespace {
+
+using testing::RunCli;
+using testing::WriteText;
+namespace fs = std::filesystem;
+
+nlohmann::json ReadJson(const fs::path& p) { return nlohmann::json::parse(ReadFileBytes(p)); }
+
+// One simulated `tiny` traverse (3 m, 13 stereo pairs at 320x240, wheels,
+// IMU, ground truth) shared by the tests of this file.
+class CliOdometry : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new testing::TempDir();
+    const auto r = RunCli({"simulate", "--scenario", "tiny", "--out", (dir_->path() / "sim").string(), "--threads", "2",
+                           "--log-level", "warn"});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+  }
+  static void TearDownTestSuite() { delete dir_; }
+  static fs::path Sim() { return dir_->path() / "sim"; }
+  // A copy of the simulated dataset to damage.
+  static fs::path Copy(const std::string& name) {
+    const fs::path to = dir_->path() / name;
+    fs::remove_all(to);
+    fs::copy(Sim(), to, fs::copy_options::recursive);
+    return to;
+  }
+  static testing::TempDir* dir_;
+};
+testing::TempDir* CliOdometry::dir_ = nullptr;
+
+TEST_F(CliOdometry, StereoVoFollowsTheGroundTruth) {
+  const fs::path ws = dir_->path() / "ws-stereo";
+  const auto r = RunCli({"odometry", Sim().string(), "--method", "stereo", "--out", ws.string(), "--quiet",
+                         "--kitti-poses"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = ReadJson(ws / "odometry.json");
+  const nlohmann::json& s = j["summary"];
+  EXPECT_EQ(s["frames"], 13);
+  EXPECT_EQ(s["failed_steps"], 0);
+  EXPECT_GT(s["mean_ms_per_frame"].get<double>(), 0.0);
+  // 3 m at 320x240: under 1 % of distance (observed 0.35 %).
+  EXPECT_NEAR(s["distance_m"].get<double>(), 3.0, 0.05);
+  EXPECT_LT(s["final_error_pct"].get<double>(), 1.0);
+  ASSERT_EQ(j["frames"].size(), 13u);
+  for (size_t k = 1; k < j["frames"].size(); ++k) {
+    const nlohmann::json& f = j["frames"][k];
+    EXPECT_TRUE(f["vo"]["ok"].get<bool>()) << k;
+    EXPECT_GE(f["vo"]["inliers"].get<int>(), 10) << k;
+    EXPECT_FALSE(f.contains("fallback")) << k;
+  }
+  // The products open in the trajectory readers, and `traverse eval`
+  // agrees with the summary.
+  EXPECT_EQ(ReadTumTrajectory(ws / "trajectory.tum").size(), 13u);
+  EXPECT_EQ(ReadKittiPoses(ws / "trajectory.kitti").size(), 13u);
+  const auto e = RunCli({"eval", "--gt", (Sim() / "groundtruth.tum").string(), "--est", (ws / "trajectory.tum").string(),
+                         "--json"});
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  EXPECT_NEAR(nlohmann::json::parse(e.out)["final_error_pct"].get<double>(), s["final_error_pct"].get<double>(), 1e-6);  // TUM files keep 9 digits
+}
+
+TEST_F(CliOdometry, DeadReckoningFromWheelsAndGyro) {
+  const fs::path ws = dir_->path() / "ws-dr";
+  const auto r = RunCli({"odometry", Sim().string(), "--method", "deadreckoning", "--out", ws.string(), "--quiet"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json s = ReadJson(ws / "odometry.json")["summary"];
+  EXPECT_EQ(s["frames"], 13);
+  // Wheel slip makes the odometer over-count; the error is real but bounded.
+  EXPECT_GT(s["final_error_pct"].get<double>(), 0.0);
+  EXPECT_LT(s["final_error_pct"].get<double>(), 60.0);
+}
+
+TEST_F(CliOdometry, CorruptBlackAndDuplicatedFramesAreFlaggedFallbacks) {
+  const fs::path ds_dir = Copy("damaged");
+  const Dataset ds = ReadDataset(ds_dir);
+  // Frame 4: bytes that decode as no image; frame 7: a black frame; frame 10:
+  // a copy of frame 9.
+  WriteText(ds.ImagePath(ds.frames[4].left), "not a png");
+  const cv::Mat like = cv::imread(ds.ImagePath(ds.frames[7].left).string(), cv::IMREAD_UNCHANGED);
+  ASSERT_TRUE(cv::imwrite(ds.ImagePath(ds.frames[7].left).string(), cv::Mat::zeros(like.size(), like.type())));
+  fs::copy_file(ds.ImagePath(ds.frames[9].left), ds.ImagePath(ds.frames[10].left), fs::copy_options::overwrite_existing);
+  fs::copy_file(ds.ImagePath(ds.frames[9].right), ds.ImagePath(ds.frames[10].right), fs::copy_options::overwrite_existing);
+  const fs::path ws = dir_->path() / "ws-damaged";
+  const auto r = RunCli({"odometry", ds_dir.string(), "--out", ws.string(), "--quiet"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = ReadJson(ws / "odometry.json");
+  EXPECT_EQ(j["summary"]["failed_steps"], 3);
+  EXPECT_EQ(j["frames"][4]["fallback"], "deadreckoning");
+  EXPECT_NE(j["frames"][4]["reason"].get<std::string>().find("unreadable"), std::string::npos);
+  EXPECT_EQ(j["frames"][7]["fallback"], "deadreckoning");
+  EXPECT_NE(j["frames"][7]["reason"].get<std::string>().find("black"), std::string::npos);
+  EXPECT_EQ(j["frames"][10]["fallback"], "deadreckoning");
+  EXPECT_NE(j["frames"][10]["reason"].get<std::string>().find("duplicated"), std::string::npos);
+  // The next frames are measured against the last good one: VO resumes.
+  EXPECT_TRUE(j["frames"][5]["vo"]["ok"].get<bool>());
+  EXPECT_EQ(j["frames"][5]["vo"]["reference"], 3);
+  EXPECT_TRUE(j["frames"][8]["vo"]["ok"].get<bool>());
+  EXPECT_EQ(j["frames"][8]["vo"]["reference"], 6);
+  EXPECT_TRUE(j["frames"][11]["vo"]["ok"].get<bool>());
+  EXPECT_LT(j["summary"]["final_error_pct"].get<double>(), 2.0);
+}
+
+TEST_F(CliOdometry, BadInputIsOneLineAndExitTwo) {
+  {  // A missing right image.
+    const fs::path d = Copy("no-right");
+    const Dataset ds = ReadDataset(d);
+    fs::remove(ds.ImagePath(ds.frames[3].right));
+    const auto r = RunCli({"odometry", d.string(), "--out", (dir_->path() / "ws-bad1").string(), "--quiet"});
+    EXPECT_EQ(r.exit_code, 2);
+    EXPECT_EQ(testing::CountLines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find(ds.frames[3].right), std::string::npos) << r.err;
+  }
+  {  // A calibration with zero baseline: the right camera where the left is.
+    const fs::path d = Copy("zero-baseline");
+    nlohmann::json m = ReadJson(d / "dataset.json");
+    nlohmann::json* left = nullptr;
+    nlohmann::json* right = nullptr;
+    for (nlohmann::json& c : m["cameras"]) (c["name"] == "left" ? left : right) = &c;
+    ASSERT_TRUE(left && right);
+    (*right)["rover_from_camera"] = (*left)["rover_from_camera"];
+    WriteText(d / "dataset.json", m.dump(2));
+    const auto r = RunCli({"odometry", d.string(), "--out", (dir_->path() / "ws-bad2").string(), "--quiet"});
+    EXPECT_EQ(r.exit_code, 2);
+    EXPECT_EQ(testing::CountLines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find("baseline"), std::string::npos) << r.err;
+  }
+  {  // Unknown method and detector.
+    const auto r = RunCli({"odometry", Sim().string(), "--method", "lidar", "--out", (dir_->path() / "ws-bad3").string()});
+    EXPECT_EQ(r.exit_code, 2);
+    EXPECT_NE(r.err.find("--method"), std::string::npos) << r.err;
+    const auto f = RunCli({"odometry", Sim().string(), "--features", "akaze", "--out", (dir_->path() / "ws-bad4").string()});
+    EXPECT_EQ(f.exit_code, 2);
+    EXPECT_NE(f.err.find("--features"), std::string::npos) << f.err;
+  }
+}
+
+TEST(CliOdometryDevon, RealMatchesGiveAPlausibleForwardTraverse) {
+  TRV_REQUIRE_DATA("devon_island");
+  testing::TempDir dir;
+  const auto r = RunCli({"odometry", (testing::DataDir() / "devon_island").string(), "--out", (dir / "ws").string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = ReadJson(dir / "ws" / "odometry.json");
+  const nlohmann::json& s = j["summary"];
+  EXPECT_EQ(s["frames"], 101);
+  EXPECT_EQ(s["failed_steps"], 0);
+  // A pushcart moving forward every frame by 2 to 50 cm (the per-step
+  // bounds motion_estimation_test.cc checks), mostly straight ahead.
+  const double d = s["distance_m"].get<double>();
+  EXPECT_GT(d, 100 * 0.02);
+  EXPECT_LT(d, 100 * 0.5);
+  EXPECT_GT(s["final_position_m"][0].get<double>(), 0.9 * d);
+  EXPECT_LT(std::abs(s["heading_change_deg"].get<double>()), 30.0);
+  for (size_t k = 1; k < j["frames"].size(); ++k) EXPECT_GE(j["frames"][k]["inlier_ratio"].get<double>(), 2.0 / 3.0) << k;
+}
+
+TEST(CliOdometryDevon, AnEmptyMatchFileIsOneLineAndExitTwo) {
+  TRV_REQUIRE_DATA("devon_island");
+  testing::TempDir dir;
+  fs::copy(testing::DataDir() / "devon_island", dir / "devon", fs::copy_options::recursive);
+  const fs::path first = *fs::directory_iterator(dir / "devon" / "matches");
+  WriteText(first, "");
+  const auto r = RunCli({"odometry", (dir / "devon").string(), "--out", (dir / "ws").string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_EQ(testing::CountLines(r.err), 1) << r.err;
+  EXPECT_NE(r.err.find(first.filename().string()), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace traverse
