@@ -120,25 +120,30 @@ TEST(CliEval, HelpExitsZero) {
 }
 
 // The demo reads the real KITTI sequence and evaluates a drifting estimate.
-TEST(CliDemo, RunsOnTheRealKittiSequence) {
-  TRV_REQUIRE_DATA("kitti_seq2");
+TEST(CliDemo, SimulatesEstimatesAndEvaluates) {
   testing::TempDir dir;
-  const auto r = RunCli({"demo", "--out", (dir / "ws").string(), "--log-level", "warn"});
+  // A quick version of `make demo`: 6 stereo pairs at 320x240.
+  const auto r = RunCli({"demo", "--out", (dir / "ws").string(), "--frames", "6", "--resolution", "320x240",
+                         "--threads", "2", "--log-level", "warn"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  for (const char* f : {"groundtruth.tum", "trajectory.tum", "eval.json", "run.log"}) {
+  for (const char* f : {"dataset/dataset.json", "dataset/groundtruth.tum", "trajectory.tum", "deadreckoning.tum",
+                        "odometry.json", "demo.json", "run.log"}) {
     EXPECT_TRUE(std::filesystem::exists(dir / "ws" / f)) << f;
   }
-  const nlohmann::json j = nlohmann::json::parse(std::ifstream(dir / "ws" / "eval.json"));
-  EXPECT_EQ(j["matched_poses"], 51);
-  // Both trajectories start at F0 (identity), so the final error is the plain
-  // distance between the last positions of the two written files.
-  const Trajectory gt = ReadTumTrajectory(dir / "ws" / "groundtruth.tum");
-  const Trajectory est = ReadTumTrajectory(dir / "ws" / "trajectory.tum");
-  EXPECT_LT(gt.front().pose.translation.norm() + est.front().pose.translation.norm(), 1e-9);
-  const double final_error = (gt.back().pose.translation - est.back().pose.translation).norm();
-  EXPECT_NEAR(j["final_error_m"].get<double>(), final_error, 1e-6);
-  EXPECT_NEAR(j["final_error_pct"].get<double>(), 100.0 * final_error / gt.PathLength(), 1e-6);
-  EXPECT_GT(final_error, 0.0);
+  EXPECT_NE(r.out.find("Stereo visual odometry"), std::string::npos) << r.out;
+  const nlohmann::json j = nlohmann::json::parse(std::ifstream(dir / "ws" / "demo.json"));
+  EXPECT_EQ(j["stereo_vo"]["matched_poses"], 6);
+  EXPECT_EQ(j["stereo_vo_failed_steps"], 0);
+  // Against the simulator's ground truth: the printed figure is the one
+  // `traverse eval` computes from the written files.
+  const auto e = RunCli({"eval", "--gt", (dir / "ws" / "dataset" / "groundtruth.tum").string(), "--est",
+                         (dir / "ws" / "trajectory.tum").string(), "--json"});
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  EXPECT_NEAR(nlohmann::json::parse(e.out)["final_error_m"].get<double>(), j["stereo_vo"]["final_error_m"].get<double>(),
+              1e-6);
+  EXPECT_LT(j["stereo_vo"]["final_error_pct"].get<double>(), 2.0);
+  EXPECT_GT(j["deadreckoning"]["final_error_m"].get<double>(), 0.0);
+  if (std::filesystem::exists(testing::DataDir() / "devon_island")) EXPECT_EQ(j["devon"]["frames"], 101);
 }
 
 }  // namespace

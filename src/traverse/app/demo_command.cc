@@ -1,19 +1,24 @@
-// traverse demo [--out WS]: the built-in demonstration.
+// traverse demo [--out WS]: the built-in demonstration (docs/demo.md).
 //
-// At this stage of the project it exercises the real-data readers and the
-// evaluation: it reads the KITTI sequence from the real-data folder, writes
-// its ground truth as TUM, makes an estimate with a known synthetic
-// odometry drift (1 % scale error, 0.05 °/m heading bias, seeded noise),
-// evaluates it and prints the table.
+// Simulates a short Mars-analogue transect with full ground truth (by
+// default the first 40 stereo pairs, about 7 m, of `lake-orbiter-transect`
+// at 640x480), runs stereo visual odometry and wheel + gyro dead reckoning
+// on it, evaluates both against the ground truth and prints the table; then,
+// when the real-data folder is present, estimates the real Devon Island
+// traverse from its match files.
 #include <cstdlib>
 #include <iostream>
 
+#include <fmt/format.h>
+
 #include "traverse/app/command.h"
 #include "traverse/io/dataset.h"
+#include "traverse/io/devon.h"
 #include "traverse/io/json_file.h"
 #include "traverse/io/trajectory_io.h"
 #include "traverse/odometry/metrics.h"
-#include "traverse/odometry/synthetic_drift.h"
+#include "traverse/odometry/vo_runner.h"
+#include "traverse/sim/simulate.h"
 #include "traverse/util/error.h"
 #include "traverse/util/log.h"
 
@@ -28,53 +33,83 @@ std::filesystem::path DefaultDataDir() {
 }  // namespace
 
 int RunDemo(int argc, char** argv) {
-  CLI::App cli{"Run the built-in demonstration: KITTI ground truth vs. a drifting estimate.", "traverse demo"};
-  std::string out_dir = "demo-workspace", log_level = "info";
-  std::string kitti_dir = (DefaultDataDir() / "kitti_seq2").string();
+  CLI::App cli{"Run the built-in demonstration: simulate a transect, estimate it with stereo VO and dead\n"
+               "reckoning, evaluate both against ground truth; then the real Devon Island matches.",
+               "traverse demo"};
+  std::string out_dir = "demo-workspace", log_level = "info", scenario_name = "lake-orbiter-transect";
+  sim::ScenarioOverrides overrides;
+  overrides.max_frames = 40;
+  int threads = 0;
+  std::string data_dir = DefaultDataDir().string();
   cli.add_option("--out", out_dir, "workspace folder for the products")->capture_default_str();
-  cli.add_option("--kitti", kitti_dir, "KITTI odometry sequence folder")->capture_default_str();
+  cli.add_option("--scenario", scenario_name, "scenario to simulate")->capture_default_str();
+  cli.add_option("--frames", overrides.max_frames, "stereo pairs to simulate (0: the whole scenario)")->capture_default_str();
+  cli.add_option("--resolution", overrides.resolution, "image size, e.g. 320x240 for a quicker look");
+  cli.add_option("--threads", threads, "rendering threads (0: all cores)")->capture_default_str();
+  cli.add_option("--data", data_dir, "real-data folder (devon_island/ is used when present)")->capture_default_str();
   AddCommonOptions(cli, &log_level);
 
   return RunCommand(cli, argc, argv, [&] {
     InitLogging(log_level);
-    if (!std::filesystem::exists(kitti_dir)) {
-      throw Error(kitti_dir, "--kitti", "a KITTI sequence folder (set TRAVERSE_DATA_DIR or pass --kitti)");
-    }
+    const sim::Scenario scenario = sim::MakeScenario(scenario_name, overrides);
     OpenWorkspace(out_dir, argc, argv);
-    const Dataset dataset = ReadDataset(kitti_dir);
-    if (!dataset.groundtruth) throw Error(kitti_dir, "poses.txt", "ground-truth poses for the demo");
-    spdlog::info("read {} frames of '{}' ({:.1f} m)", dataset.frames.size(), dataset.name,
-                 dataset.groundtruth->PathLength());
-
-    DriftModel drift;
-    drift.scale_error = 0.01;
-    drift.heading_drift_deg_per_m = 0.05;
-    drift.translation_noise_m_per_sqrt_m = 0.002;
-    drift.rotation_noise_deg_per_sqrt_m = 0.01;
-    drift.seed = 1;
-    const Trajectory estimate = ApplyDrift(*dataset.groundtruth, drift);
-
     const std::filesystem::path ws(out_dir);
-    WriteTumTrajectory(ws / "groundtruth.tum", *dataset.groundtruth);
-    WriteTumTrajectory(ws / "trajectory.tum", estimate);
 
-    EvalOptions options;
-    options.segment_lengths = {10, 20, 40};
-    const EvalResult result = Evaluate(*dataset.groundtruth, estimate, options, "groundtruth.tum", "trajectory.tum");
-    nlohmann::json summary = result.ToJson();
-    summary["dataset"] = dataset.name;
-    summary["drift_model"] = {{"scale_error", drift.scale_error},
-                              {"heading_drift_deg_per_m", drift.heading_drift_deg_per_m},
-                              {"translation_noise_m_per_sqrt_m", drift.translation_noise_m_per_sqrt_m},
-                              {"rotation_noise_deg_per_sqrt_m", drift.rotation_noise_deg_per_sqrt_m},
-                              {"seed", drift.seed}};
-    WriteJsonFile(ws / "eval.json", summary);
+    // 1. A simulated traverse with ground truth.
+    sim::SimulateOptions sim_options;
+    sim_options.num_threads = threads;
+    const sim::SimulationSummary sim_summary = sim::Simulate(scenario, ws / "dataset", sim_options);
+    const Dataset dataset = ReadDataset(ws / "dataset");
 
-    std::cout << "Traverse demo: KITTI '" << dataset.name << "' ground truth vs. an estimate with 1 % scale\n"
-              << "error and 0.05 deg/m heading drift (" << (ws / "trajectory.tum").string() << ")\n\n"
-              << FormatTable(result) << "\nProducts in " << ws.string()
-              << ": groundtruth.tum, trajectory.tum, eval.json, run.log\n"
-              << "Re-run the evaluation with: traverse eval --gt " << (ws / "groundtruth.tum").string()
+    // 2. Odometry: stereo VO and dead reckoning.
+    OdometryRunOptions vo_options;
+    const OdometryRun vo = RunOdometry(dataset, vo_options);
+    WriteTumTrajectory(ws / "trajectory.tum", vo.trajectory);
+    WriteJsonFile(ws / "odometry.json", vo.report);
+    OdometryRunOptions dr_options;
+    dr_options.method = "deadreckoning";
+    const OdometryRun dr = RunOdometry(dataset, dr_options);
+    WriteTumTrajectory(ws / "deadreckoning.tum", dr.trajectory);
+
+    // 3. Evaluation against the simulator's ground truth.
+    EvalOptions eval;
+    eval.segment_lengths = {1, 2, 5};
+    const EvalResult vo_eval = Evaluate(*dataset.groundtruth, vo.trajectory, eval, "groundtruth.tum", "trajectory.tum");
+    const EvalResult dr_eval =
+        Evaluate(*dataset.groundtruth, dr.trajectory, eval, "groundtruth.tum", "deadreckoning.tum");
+    nlohmann::json summary = {{"simulation", sim_summary.ToJson()},
+                              {"stereo_vo", vo_eval.ToJson()},
+                              {"deadreckoning", dr_eval.ToJson()},
+                              {"stereo_vo_mean_ms_per_frame", vo.mean_ms_per_frame},
+                              {"stereo_vo_failed_steps", vo.failed_steps}};
+
+    std::cout << fmt::format("Traverse demo: '{}' ({} stereo pairs over {:.1f} m, {:.0f} ms per rendered image)\n\n",
+                             scenario.name, sim_summary.frames, sim_summary.distance_m,
+                             sim_summary.render_ms_per_image)
+              << "Stereo visual odometry (SURF, correlation stereo, RANSAC + maximum-likelihood motion), "
+              << fmt::format("{:.1f} ms per frame, {} failed steps:\n", vo.mean_ms_per_frame, vo.failed_steps)
+              << FormatTable(vo_eval) << "\nWheel odometry + gyro heading (dead reckoning):\n"
+              << FormatTable(dr_eval);
+
+    // 4. The real Devon Island traverse, from its match files.
+    const std::filesystem::path devon = std::filesystem::path(data_dir) / "devon_island";
+    if (LooksLikeDevonSequence(devon)) {
+      const OdometryRun real = RunDevonOdometry(ReadDevonSequence(devon), StereoStepOptions{});
+      std::filesystem::create_directories(ws / "devon");
+      WriteTumTrajectory(ws / "devon" / "trajectory.tum", real.trajectory);
+      WriteJsonFile(ws / "devon" / "odometry.json", real.report);
+      summary["devon"] = real.report["summary"];
+      std::cout << fmt::format("\nReal Devon Island matches: {} frames, {:.2f} m travelled, heading change {:.1f} deg, "
+                               "{} failed steps\n",
+                               real.frames, real.distance_m, real.report["summary"]["heading_change_deg"].get<double>(),
+                               real.failed_steps);
+    } else {
+      std::cout << "\n(Real Devon Island matches not found under " << data_dir << "; skipped.)\n";
+    }
+    WriteJsonFile(ws / "demo.json", summary);
+    std::cout << "\nProducts in " << ws.string()
+              << ": dataset/ (simulated), trajectory.tum, odometry.json, deadreckoning.tum, demo.json, run.log\n"
+              << "Re-run the evaluation with: traverse eval --gt " << (ws / "dataset" / "groundtruth.tum").string()
               << " --est " << (ws / "trajectory.tum").string() << "\n";
     return 0;
   });

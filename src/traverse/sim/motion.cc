@@ -500,6 +500,24 @@ Path& Path::Append(const Path& other) {
   return *this;
 }
 
+Path Path::Truncated(double length_m) const {
+  CheckRange("Path", "Truncated length_m", length_m, 0.0, 1e12, "m");
+  Path out(start_.position, start_.heading);
+  for (const PathPiece& piece : pieces_) {
+    if (out.length_ >= length_m) break;
+    if (piece.is_turn()) {
+      piece.heading_change() == 0.0 ? out.Stop() : out.TurnInPlace(piece.heading_change());
+      continue;
+    }
+    const double remaining = length_m - out.length_;
+    // A constant-curvature piece is cut where the length runs out; a
+    // transition is kept whole (its shape depends on its length).
+    const bool cut = remaining < piece.length() && piece.curvature_start() == piece.curvature_end();
+    out.AddDrive(cut ? remaining : piece.length(), piece.curvature_start(), piece.curvature_end());
+  }
+  return out;
+}
+
 Pose2d Path::At(double s) const {
   if (pieces_.empty()) return start_;
   s = std::clamp(s, 0.0, length_);

@@ -179,6 +179,10 @@ class Path {
   // Appends the pieces of `other` (their shapes, not its start pose),
   // continuing from the current end: concatenation of relative paths.
   Path& Append(const Path& other);
+  // The first `length_m` metres of this path (horizontal arc length):
+  // pieces up to that length, the last one cut if its curvature is constant
+  // (a transition curve is kept whole, so the result may be a little longer).
+  Path Truncated(double length_m) const;
 
   const Pose2d& start() const { return start_; }
   Pose2d end() const;

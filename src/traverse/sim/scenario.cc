@@ -255,6 +255,12 @@ Scenario MakeScenario(const std::string& name, const ScenarioOverrides& o) {
   }
   if (o.illumination_change >= 0) s.illumination_change = o.illumination_change;
   s.max_frames = o.max_frames;
+  // A quick look at the start of a long traverse: drive only as far as the
+  // frames reach (half a spacing more), so IMU, wheels, GPR and ground truth
+  // end with the images instead of covering the whole path.
+  if (o.max_frames > 0 && s.frame_spacing_m > 0 && !(s.frame_rate_hz > 0) && !s.mast_target_rock) {
+    s.path = s.path.Truncated((o.max_frames - 0.5) * s.frame_spacing_m);
+  }
   s.Check();
   return s;
 }

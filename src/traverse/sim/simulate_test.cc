@@ -212,6 +212,11 @@ TEST(Scenarios, EveryPresetIsValidAndStaysOnItsTerrain) {
   ScenarioOverrides arc;
   arc.arc_deg = 280;
   EXPECT_NEAR(MakeScenario("flat-arc", arc).path.Length(), 2.5 * 280 * M_PI / 180, 1e-9);
+  // --frames N drives only as far as the N frames reach.
+  ScenarioOverrides first;
+  first.max_frames = 40;
+  EXPECT_NEAR(MakeScenario("lake-orbiter-transect", first).path.Length(), 39.5 * 0.18, 1e-9);
+  EXPECT_NEAR(MakeScenario("mock-rover", first).path.Length(), 39.5 * 0.25, 0.6);  // may keep a transition whole
 }
 
 TEST(Scenarios, CamerasAreMountedAsSpecified) {
