@@ -7,6 +7,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/video/tracking.hpp>
 
+#include "traverse/features/surf.h"
 #include "traverse/util/error.h"
 #include "traverse/util/options.h"
 
@@ -113,9 +114,19 @@ StereoVisualOdometry::FrameData StereoVisualOdometry::Analyse(const cv::Mat& lef
                                                               StereoVoStep* step) const {
   FrameData frame;
   auto t0 = Clock::now();
-  const Features all = extractor_->Extract(left);
-  const std::vector<int> kept = BucketFeatures(all.keypoints, left.size(), options_.bucketing);
-  Features candidates = SelectFeatures(all, kept);
+  Features candidates;
+  if (const auto* surf = dynamic_cast<const SurfExtractor*>(extractor_.get())) {
+    // Bucket the detections, then describe only what is kept.
+    std::vector<Keypoint> detected = surf->Detect(left);
+    const std::vector<int> kept = BucketFeatures(detected, left.size(), options_.bucketing);
+    std::vector<Keypoint> selected_keypoints;
+    selected_keypoints.reserve(kept.size());
+    for (int i : kept) selected_keypoints.push_back(detected[static_cast<size_t>(i)]);
+    candidates = surf->Describe(left, std::move(selected_keypoints));
+  } else {
+    const Features all = extractor_->Extract(left);
+    candidates = SelectFeatures(all, BucketFeatures(all.keypoints, left.size(), options_.bucketing));
+  }
   step->features = candidates.size();
   step->ms_features = MsSince(t0);
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
 #include <opencv2/imgproc.hpp>
 
 #include "traverse/util/error.h"
@@ -62,6 +63,63 @@ cv::Mat SampleWindow(const cv::Mat& image, double cx, double cy, int w, int h) {
   return out;
 }
 
+// ZNCC of `templ` (w × w) against every w × w window of `strip` (w rows),
+// candidate k at strip columns [k, k + w): scores[k]. The window sums come
+// from running column sums and the cross term is accumulated over k as
+// saxpy rows (vectorised), so a candidate costs w² multiply-adds and no
+// allocation; equal to cv::matchTemplate's TM_CCOEFF_NORMED up to rounding.
+void ZnccAlongStrip(const cv::Mat& strip, const cv::Mat& templ, std::vector<float>* scores_out) {
+  const int w = templ.cols, n = strip.cols - w + 1;
+  std::vector<float>& scores = *scores_out;
+  scores.assign(static_cast<size_t>(std::max(n, 0)), -2.0f);
+  if (n < 1) return;
+  const double area = static_cast<double>(w) * w;
+  double t_sum = 0.0, t_sq = 0.0;
+  for (int r = 0; r < w; ++r) {
+    const float* t = templ.ptr<float>(r);
+    for (int c = 0; c < w; ++c) {
+      t_sum += t[c];
+      t_sq += static_cast<double>(t[c]) * t[c];
+    }
+  }
+  const double t_mean = t_sum / area;
+  const double t_var = t_sq - area * t_mean * t_mean;
+  if (!(t_var > 1e-12)) return;
+  // Zero-mean template: Σ t0 s = Σ t0 (s − mean_s), so the window mean drops out of the cross term.
+  thread_local std::vector<float> acc, col_sum, col_sq;
+  acc.assign(static_cast<size_t>(n), 0.0f);
+  col_sum.assign(static_cast<size_t>(strip.cols), 0.0f);
+  col_sq.assign(static_cast<size_t>(strip.cols), 0.0f);
+  for (int r = 0; r < w; ++r) {
+    const float* t = templ.ptr<float>(r);
+    const float* srow = strip.ptr<float>(r);
+    for (int c = 0; c < strip.cols; ++c) {
+      col_sum[static_cast<size_t>(c)] += srow[c];
+      col_sq[static_cast<size_t>(c)] += srow[c] * srow[c];
+    }
+    for (int c = 0; c < w; ++c) {
+      const float tc = static_cast<float>(t[c] - t_mean);
+      const float* src = srow + c;
+      float* a = acc.data();
+      for (int k = 0; k < n; ++k) a[k] += tc * src[k];
+    }
+  }
+  double s_sum = 0.0, s_sq = 0.0;
+  for (int c = 0; c < w; ++c) {
+    s_sum += col_sum[static_cast<size_t>(c)];
+    s_sq += col_sq[static_cast<size_t>(c)];
+  }
+  for (int k = 0; k < n; ++k) {
+    if (k > 0) {
+      s_sum += col_sum[static_cast<size_t>(k + w - 1)] - col_sum[static_cast<size_t>(k - 1)];
+      s_sq += col_sq[static_cast<size_t>(k + w - 1)] - col_sq[static_cast<size_t>(k - 1)];
+    }
+    const double s_var = s_sq - s_sum * s_sum / area;
+    scores[static_cast<size_t>(k)] =
+        s_var > 1e-9 * area ? static_cast<float>(acc[static_cast<size_t>(k)] / std::sqrt(t_var * s_var)) : -2.0f;
+  }
+}
+
 // ZNCC of `templ` along a horizontal strip of `image` centred on row y:
 // candidate k sits at x = x_first + k. Empty if the strip leaves the image.
 cv::Mat CorrelateAlongRow(const cv::Mat& image, const cv::Mat& templ, double x_first, double x_last, double y) {
@@ -75,9 +133,11 @@ cv::Mat CorrelateAlongRow(const cv::Mat& image, const cv::Mat& templ, double x_f
   cv::getRectSubPix(image, cv::Size(n + 2 * r, 2 * r + 1),
                     cv::Point2f(static_cast<float>(0.5 * (strip_left + strip_right)), static_cast<float>(y)), strip,
                     CV_32F);
-  cv::Mat scores;
-  cv::matchTemplate(strip, templ, scores, cv::TM_CCOEFF_NORMED);
-  return scores;  // 1 × n
+  thread_local std::vector<float> scores;
+  ZnccAlongStrip(strip, templ, &scores);
+  cv::Mat out(1, n, CV_32F);
+  std::copy(scores.begin(), scores.end(), out.ptr<float>(0));
+  return out;  // 1 × n
 }
 
 struct Peak {
