@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <stdexcept>
 #include <nlohmann/json.hpp>
 
 #include <opencv2/imgcodecs.hpp>
@@ -31,12 +32,18 @@ class CliOdometry : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new testing::TempDir();
-    const auto r = RunCli({"simulate", "--scenario", "tiny", "--out", (dir_->path() / "sim").string(), "--threads", "2",
-                           "--log-level", "warn"});
-    ASSERT_EQ(r.exit_code, 0) << r.err;
+    // Simulated once per build of the CLI, shared by this suite's processes.
+    sim_ = new fs::path(testing::SharedFixture("cli-sim-tiny", TRAVERSE_CLI, [](const fs::path& d) {
+      const auto r = RunCli({"simulate", "--scenario", "tiny", "--out", (d / "sim").string(), "--threads", "2",
+                             "--log-level", "warn"});
+      if (r.exit_code != 0) throw std::runtime_error("traverse simulate failed: " + r.err);
+    }) / "sim");
   }
-  static void TearDownTestSuite() { delete dir_; }
-  static fs::path Sim() { return dir_->path() / "sim"; }
+  static void TearDownTestSuite() {
+    delete sim_;
+    delete dir_;
+  }
+  static fs::path Sim() { return *sim_; }
   // A copy of the simulated dataset to damage.
   static fs::path Copy(const std::string& name) {
     const fs::path to = dir_->path() / name;
@@ -45,8 +52,10 @@ class CliOdometry : public ::testing::Test {
     return to;
   }
   static testing::TempDir* dir_;
+  static fs::path* sim_;
 };
 testing::TempDir* CliOdometry::dir_ = nullptr;
+fs::path* CliOdometry::sim_ = nullptr;
 
 TEST_F(CliOdometry, StereoVoFollowsTheGroundTruth) {
   const fs::path ws = dir_->path() / "ws-stereo";

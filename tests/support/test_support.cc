@@ -34,6 +34,28 @@ TempDir::~TempDir() {
   std::filesystem::remove_all(path_, ec);
 }
 
+std::filesystem::path SelfExecutable() { return std::filesystem::read_symlink("/proc/self/exe"); }
+
+std::filesystem::path SharedFixture(const std::string& name, const std::filesystem::path& depends_on,
+                                    const std::function<void(const std::filesystem::path&)>& make) {
+  namespace fs = std::filesystem;
+  const auto stamp = fs::last_write_time(depends_on).time_since_epoch().count();
+  const std::string key = std::to_string(stamp) + "-" + std::to_string(fs::file_size(depends_on));
+  const fs::path base = fs::path(TRAVERSE_TEST_CACHE_DIR);
+  const fs::path final_dir = base / (name + "-" + key);
+  if (fs::exists(final_dir / ".complete")) return final_dir;
+  fs::create_directories(base);
+  const fs::path tmp = base / (name + "-" + key + ".tmp." + std::to_string(getpid()));
+  fs::remove_all(tmp);
+  fs::create_directories(tmp);
+  make(tmp);
+  WriteText(tmp / ".complete", "");
+  std::error_code ec;
+  fs::rename(tmp, final_dir, ec);  // fails if another process got there first: theirs is identical
+  if (ec) fs::remove_all(tmp, ec);
+  return final_dir;
+}
+
 void WriteText(const std::filesystem::path& path, const std::string& contents) {
   std::ofstream out(path, std::ios::binary);
   if (!out) throw std::runtime_error("cannot write test input " + path.string());

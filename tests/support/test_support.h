@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <functional>
 #include <string>
 
 #include "traverse/util/error.h"
@@ -26,6 +27,21 @@ class TempDir {
  private:
   std::filesystem::path path_;
 };
+
+// Expensive deterministic fixtures (a simulated traverse, rendered frames)
+// shared by the test processes of one build: ctest runs every test of a
+// suite in its own process, and each would otherwise rebuild the fixture in
+// SetUpTestSuite. Returns <build>/test-cache/<name>-<key>, where the key
+// changes whenever `depends_on` (the test program or the CLI it runs) is
+// rebuilt, so a fixture never outlives the code that made it. If the folder
+// is complete it is returned as is; else `make(dir)` fills a private
+// temporary folder which is then renamed into place (when two processes race,
+// both results are identical and the first rename wins).
+std::filesystem::path SharedFixture(const std::string& name, const std::filesystem::path& depends_on,
+                                    const std::function<void(const std::filesystem::path&)>& make);
+
+// The running test program (for SharedFixture's key).
+std::filesystem::path SelfExecutable();
 
 // Writes `contents` to `path` (test inputs, not products).
 void WriteText(const std::filesystem::path& path, const std::string& contents);

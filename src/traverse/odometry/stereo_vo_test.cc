@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <opencv2/imgcodecs.hpp>
 
 #include "test_support.h"
 #include "traverse/geometry/se3.h"
@@ -62,8 +63,20 @@ class RenderedSteps : public ::testing::Test {
     poses_ = new std::vector<Rigid3d>{SiteFromCamera(*terrain_, 10.0, 0.0, 0.0),
                                       SiteFromCamera(*terrain_, 10.2, 0.003, 2.0 * kDeg),
                                       SiteFromCamera(*terrain_, 10.4, 0.012, 4.0 * kDeg)};
+    // Rendered once per build and shared by this suite's test processes.
+    const std::filesystem::path dir =
+        testing::SharedFixture("vo-rendered-steps", testing::SelfExecutable(), [](const std::filesystem::path& d) {
+          for (size_t k = 0; k < poses_->size(); ++k) {
+            const StereoImages pair = RenderPair(*terrain_, (*poses_)[k], static_cast<int>(k));
+            cv::imwrite((d / ("left" + std::to_string(k) + ".png")).string(), pair.left);
+            cv::imwrite((d / ("right" + std::to_string(k) + ".png")).string(), pair.right);
+          }
+        });
     images_ = new std::vector<StereoImages>;
-    for (size_t k = 0; k < poses_->size(); ++k) images_->push_back(RenderPair(*terrain_, (*poses_)[k], static_cast<int>(k)));
+    for (size_t k = 0; k < poses_->size(); ++k) {
+      images_->push_back({cv::imread((dir / ("left" + std::to_string(k) + ".png")).string(), cv::IMREAD_GRAYSCALE),
+                          cv::imread((dir / ("right" + std::to_string(k) + ".png")).string(), cv::IMREAD_GRAYSCALE)});
+    }
   }
   static void TearDownTestSuite() {
     delete images_;

@@ -29,35 +29,34 @@ SimulateOptions Quiet(int threads = 1) {
 std::map<std::string, std::string> Files(const std::filesystem::path& dir) {
   std::map<std::string, std::string> out;
   for (const auto& e : std::filesystem::recursive_directory_iterator(dir)) {
-    if (e.is_regular_file()) out[std::filesystem::relative(e.path(), dir).string()] = ReadFileBytes(e.path());
+    if (e.is_regular_file() && e.path().filename() != ".complete") out[std::filesystem::relative(e.path(), dir).string()] = ReadFileBytes(e.path());
   }
   return out;
 }
 
 class TinySimulation : public ::testing::Test {
  protected:
+  // One simulation shared by this suite's test processes (SharedFixture).
   static void SetUpTestSuite() {
-    dir_ = new testing::TempDir();
     scenario_ = new Scenario(MakeScenario("tiny", {}));
-    summary_ = new SimulationSummary(Simulate(*scenario_, dir_->path(), Quiet(1)));
+    dir_ = new std::filesystem::path(testing::SharedFixture(
+        "sim-tiny", testing::SelfExecutable(), [](const std::filesystem::path& d) { Simulate(*scenario_, d, Quiet(2)); }));
   }
   static void TearDownTestSuite() {
-    delete summary_;
     delete scenario_;
     delete dir_;
   }
-  static testing::TempDir* dir_;
+  static std::filesystem::path* dir_;
   static Scenario* scenario_;
-  static SimulationSummary* summary_;
 };
-testing::TempDir* TinySimulation::dir_ = nullptr;
+std::filesystem::path* TinySimulation::dir_ = nullptr;
 Scenario* TinySimulation::scenario_ = nullptr;
-SimulationSummary* TinySimulation::summary_ = nullptr;
 
 TEST_F(TinySimulation, DatasetReadsBackWithEverySensor) {
-  const Dataset ds = ReadDataset(dir_->path());
+  const Dataset ds = ReadDataset((*dir_));
   EXPECT_EQ(ds.source, "traverse-dataset");
-  ASSERT_EQ(static_cast<int>(ds.frames.size()), summary_->frames);
+  ASSERT_EQ(ParseJson(ReadFileBytes(*dir_ / "truth" / "simulation.json"), "simulation.json")["frames"].get<size_t>(),
+            ds.frames.size());
   EXPECT_EQ(ds.frames.size(), 13u);  // 3 m at a pair every 0.25 m, both ends included
   ASSERT_TRUE(ds.stereo.has_value());
   EXPECT_NEAR(ds.RightFromLeft().translation.norm(), 0.24, 1e-12);
@@ -91,13 +90,13 @@ TEST_F(TinySimulation, DatasetReadsBackWithEverySensor) {
     const Eigen::Vector3d b = (world.motion().SiteFromRover(ds.gpr_traces[i].t) * ds.gpr->rover_from_antenna).translation;
     ASSERT_NEAR((b - a).norm(), 0.05, 1e-3) << "trace " << i;
   }
-  const GprLine line = ReadGprLine(dir_->path() / "gpr" / "LINE00.HD");
+  const GprLine line = ReadGprLine((*dir_) / "gpr" / "LINE00.HD");
   EXPECT_EQ(line.traces.size(), ds.gpr_traces.size());
   EXPECT_EQ(ds.orbital.size(), 2u);
   for (const std::string& raster : ds.orbital) EXPECT_TRUE(std::filesystem::exists(ds.ImagePath(raster))) << raster;
-  EXPECT_TRUE(std::filesystem::exists(dir_->path() / "orbital" / "misregistration.json"));
+  EXPECT_TRUE(std::filesystem::exists((*dir_) / "orbital" / "misregistration.json"));
   EXPECT_EQ(ds.metadata["scenario"], "tiny");
-  for (const auto& [name, bytes] : Files(dir_->path())) {
+  for (const auto& [name, bytes] : Files((*dir_))) {
     EXPECT_EQ(name.find(".tmp"), std::string::npos) << name;
   }
 }
@@ -107,7 +106,7 @@ TEST_F(TinySimulation, DatasetReadsBackWithEverySensor) {
 // re-rendering a frame from that pose with the dataset's own calibration
 // reproduces the written pixels exactly.
 TEST_F(TinySimulation, ImagesAreRenderedFromTheGroundTruthPoses) {
-  const Dataset ds = ReadDataset(dir_->path());
+  const Dataset ds = ReadDataset((*dir_));
   const SimulatedWorld world(*scenario_);
   const Rigid3d site_from_world = ds.metadata.contains("site_from_world")
                                       ? JsonReader(&ds.metadata, "dataset.json", "metadata").Pose("site_from_world")
@@ -135,7 +134,7 @@ TEST_F(TinySimulation, ImagesAreRenderedFromTheGroundTruthPoses) {
 // right camera (both from dataset.json) lands on the point the right
 // camera's own ground-truth depth sees there.
 TEST_F(TinySimulation, StereoGeometryIsExact) {
-  const Dataset ds = ReadDataset(dir_->path());
+  const Dataset ds = ReadDataset((*dir_));
   const SimulatedWorld world(*scenario_);
   const Frame& frame = ds.frames[4];
   const Rigid3d site_from_rover = world.motion().SiteFromRover(frame.t);
@@ -181,7 +180,7 @@ TEST_F(TinySimulation, StereoGeometryIsExact) {
 TEST_F(TinySimulation, SameSeedSameBytesAtAnyThreadCount) {
   testing::TempDir again;
   Simulate(*scenario_, again.path(), Quiet(2));
-  const auto a = Files(dir_->path()), b = Files(again.path());
+  const auto a = Files((*dir_)), b = Files(again.path());
   ASSERT_EQ(a.size(), b.size());
   for (const auto& [name, bytes] : a) {
     if (name == "truth/simulation.json") continue;  // timings
