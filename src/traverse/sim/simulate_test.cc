@@ -177,20 +177,27 @@ TEST_F(TinySimulation, StereoGeometryIsExact) {
   EXPECT_LT(worst_m, 1.5);
 }
 
-TEST_F(TinySimulation, SameSeedSameBytesAtAnyThreadCount) {
-  testing::TempDir again;
-  Simulate(*scenario_, again.path(), Quiet(2));
-  const auto a = Files((*dir_)), b = Files(again.path());
+// The first two frames of `tiny` (its path truncated to them, so IMU,
+// wheels, GPR and orbital products too) on one thread and on three: the
+// same bytes; another seed: other images.
+TEST(SimulateDeterminism, SameSeedSameBytesAtAnyThreadCount) {
+  ScenarioOverrides first;
+  first.max_frames = 2;
+  const Scenario scenario = MakeScenario("tiny", first);
+  testing::TempDir one, three;
+  Simulate(scenario, one.path(), Quiet(1));
+  Simulate(scenario, three.path(), Quiet(3));
+  const auto a = Files(one.path()), b = Files(three.path());
   ASSERT_EQ(a.size(), b.size());
+  EXPECT_GT(a.size(), 10u);
   for (const auto& [name, bytes] : a) {
     if (name == "truth/simulation.json") continue;  // timings
     ASSERT_TRUE(b.count(name)) << name;
     EXPECT_TRUE(bytes == b.at(name)) << name << " differs";
   }
   testing::TempDir other;
-  ScenarioOverrides o;
+  ScenarioOverrides o = first;
   o.seed = 2;
-  o.max_frames = 2;
   Simulate(MakeScenario("tiny", o), other.path(), Quiet(2));
   EXPECT_NE(ReadFileBytes(other / "left" / "000001.png"), a.at("left/000001.png"));
 }
