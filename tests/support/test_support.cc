@@ -3,6 +3,8 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cstdio>
+#include <memory>
 #include <cstdlib>
 #include <fstream>
 #include <stdexcept>
@@ -54,6 +56,15 @@ std::filesystem::path SharedFixture(const std::string& name, const std::filesyst
   fs::rename(tmp, final_dir, ec);  // fails if another process got there first: theirs is identical
   if (ec) fs::remove_all(tmp, ec);
   return final_dir;
+}
+
+std::string RunCommand(const std::string& command) {
+  std::string out;
+  std::unique_ptr<FILE, int (*)(FILE*)> pipe(popen((command + " 2>&1").c_str(), "r"), pclose);
+  if (!pipe) return out;
+  char buffer[4096];
+  while (size_t n = fread(buffer, 1, sizeof buffer, pipe.get())) out.append(buffer, n);
+  return out;
 }
 
 void WriteText(const std::filesystem::path& path, const std::string& contents) {

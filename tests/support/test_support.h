@@ -43,6 +43,23 @@ std::filesystem::path SharedFixture(const std::string& name, const std::filesyst
 // The running test program (for SharedFixture's key).
 std::filesystem::path SelfExecutable();
 
+// True in AddressSanitizer builds, where tests shorten their heaviest loops.
+#if defined(__SANITIZE_ADDRESS__)
+inline constexpr bool kSanitized = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+inline constexpr bool kSanitized = true;
+#else
+inline constexpr bool kSanitized = false;
+#endif
+#else
+inline constexpr bool kSanitized = false;
+#endif
+
+// Runs a shell command (e.g. an independent reader such as gdalinfo) and
+// returns what it printed on stdout and stderr.
+std::string RunCommand(const std::string& command);
+
 // Writes `contents` to `path` (test inputs, not products).
 void WriteText(const std::filesystem::path& path, const std::string& contents);
 

@@ -25,17 +25,7 @@ namespace traverse {
 namespace {
 
 // Sanitizer builds run the real-data validation on fewer pairs (same checks).
-#if defined(__SANITIZE_ADDRESS__)
-constexpr bool kSanitized = true;
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-constexpr bool kSanitized = true;
-#else
-constexpr bool kSanitized = false;
-#endif
-#else
-constexpr bool kSanitized = false;
-#endif
+using testing::kSanitized;
 
 constexpr double kPi = 3.14159265358979323846;
 

@@ -466,17 +466,7 @@ TEST(GprSimTest, OptionsAreChecked) {
 }
 
 // Sanitizers make timing meaningless and a 60 m line slow (~1.5 min).
-#if defined(__SANITIZE_ADDRESS__)
-constexpr bool kSanitized = true;
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-constexpr bool kSanitized = true;
-#else
-constexpr bool kSanitized = false;
-#endif
-#else
-constexpr bool kSanitized = false;
-#endif
+using testing::kSanitized;
 
 // Speed is reported, not asserted (STYLE.md).
 TEST(GprSimTest, SixtyMetreLineTiming) {
