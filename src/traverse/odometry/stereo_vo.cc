@@ -215,8 +215,17 @@ StereoVoStep StereoVisualOdometry::Process(int64_t id, const cv::Mat& left, cons
     return finish(step);
   }
 
-  // Temporal matching, reference → current.
+  // Temporal matching, reference → current. The LK pyramids (with their
+  // derivatives) are built once per image: the current one is kept for the
+  // next step, when this frame is the reference.
   auto t0 = Clock::now();
+  const int w = options_.refine_window_px;
+  auto pyramid_of = [&](const cv::Mat& image, std::vector<cv::Mat>* pyramid) {
+    if (pyramid->empty()) cv::buildOpticalFlowPyramid(image, *pyramid, cv::Size(w, w), options_.track_levels);
+    return *pyramid;
+  };
+  auto ReferencePyramid = [&] { return pyramid_of(reference_.left, &reference_.pyramid); };
+  auto CurrentPyramid = [&] { return pyramid_of(left, &current.pyramid); };
   std::vector<Match> matches;
   const float nan = std::numeric_limits<float>::quiet_NaN();
   std::vector<cv::Point2f> predicted(reference_.observations.size(), cv::Point2f(nan, nan));
@@ -241,7 +250,6 @@ StereoVoStep StereoVisualOdometry::Process(int64_t id, const cv::Mat& left, cons
   const size_t nref = reference_.observations.size();
   std::vector<cv::Point2f> target(nref, cv::Point2f(-1.0f, -1.0f));
   std::vector<int> direct(nref, -1);  // unrefined: the current feature's own stereo observation
-  const int w = options_.refine_window_px;
   const cv::TermCriteria lk_stop(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.001);
   if (options_.refine_temporal && !matches.empty()) {
     std::vector<cv::Point2f> from, to;
@@ -254,7 +262,7 @@ StereoVoStep StereoVisualOdometry::Process(int64_t id, const cv::Mat& left, cons
     const std::vector<cv::Point2f> matched = to;
     std::vector<uchar> status;
     std::vector<float> error;
-    cv::calcOpticalFlowPyrLK(reference_.left, left, from, to, status, error, cv::Size(w, w), 1, lk_stop,
+    cv::calcOpticalFlowPyrLK(ReferencePyramid(), CurrentPyramid(), from, to, status, error, cv::Size(w, w), 1, lk_stop,
                              cv::OPTFLOW_USE_INITIAL_FLOW, 1e-3);
     for (size_t i = 0; i < matches.size(); ++i) {
       const float dx = to[i].x - matched[i].x, dy = to[i].y - matched[i].y;
@@ -282,10 +290,11 @@ StereoVoStep StereoVisualOdometry::Process(int64_t id, const cv::Mat& left, cons
     if (!from.empty()) {
       std::vector<uchar> status, back_status;
       std::vector<float> error;
-      cv::calcOpticalFlowPyrLK(reference_.left, left, from, to, status, error, cv::Size(w, w), options_.track_levels,
+      cv::calcOpticalFlowPyrLK(ReferencePyramid(), CurrentPyramid(), from, to, status, error, cv::Size(w, w),
+                               options_.track_levels,
                                lk_stop, cv::OPTFLOW_USE_INITIAL_FLOW, 1e-3);
       std::vector<cv::Point2f> back = from;
-      cv::calcOpticalFlowPyrLK(left, reference_.left, to, back, back_status, error, cv::Size(w, w), 1, lk_stop,
+      cv::calcOpticalFlowPyrLK(CurrentPyramid(), ReferencePyramid(), to, back, back_status, error, cv::Size(w, w), 1, lk_stop,
                                cv::OPTFLOW_USE_INITIAL_FLOW, 1e-3);
       const float fb2 = options_.track_max_fb_error_px * options_.track_max_fb_error_px;
       for (size_t j = 0; j < from.size(); ++j) {

@@ -134,7 +134,8 @@ class StereoVisualOdometry {
   struct FrameData {
     Features features;                          // stereo-matched left features only
     std::vector<StereoObservation> observations;  // one per feature
-    cv::Mat left;                               // for the duplicate test
+    cv::Mat left;                               // for the duplicate test and tracking
+    std::vector<cv::Mat> pyramid;               // LK pyramid of `left`, built on first use
     int64_t id = -1;
   };
   FrameData Analyse(const cv::Mat& left, const cv::Mat& right, StereoVoStep* step) const;

@@ -32,7 +32,7 @@ inline void CubicWeights(double t, double w[4]) {
 // integer ones and biases sub-pixel disparities by a few hundredths of a
 // pixel; cv::remap quantises positions to 1/32 px. Rows and columns outside
 // the image are clamped.
-cv::Mat SampleWindow(const cv::Mat& image, double cx, double cy, int w, int h) {
+void SampleWindowInto(const cv::Mat& image, double cx, double cy, int w, int h, cv::Mat* out) {
   const double x0 = cx - 0.5 * (w - 1), y0 = cy - 0.5 * (h - 1);
   const int ix = static_cast<int>(std::floor(x0)), iy = static_cast<int>(std::floor(y0));
   double wx[4], wy[4];
@@ -40,26 +40,39 @@ cv::Mat SampleWindow(const cv::Mat& image, double cx, double cy, int w, int h) {
   CubicWeights(y0 - iy, wy);
   auto clamp_row = [&](int r) { return std::clamp(r, 0, image.rows - 1); };
   auto clamp_col = [&](int c) { return std::clamp(c, 0, image.cols - 1); };
-  // Horizontal pass over the h + 3 source rows, then vertical.
-  cv::Mat tmp(h + 3, w, CV_64F);
+  // Horizontal pass over the h + 3 source rows, then vertical; the buffers
+  // are reused across calls (this runs several times per stereo point).
+  thread_local std::vector<double> tmp;
+  tmp.resize(static_cast<size_t>(h + 3) * w);
+  const bool inside = ix - 1 >= 0 && ix + w + 2 <= image.cols - 1;
   for (int r = 0; r < h + 3; ++r) {
     const float* src = image.ptr<float>(clamp_row(iy - 1 + r));
-    double* dst = tmp.ptr<double>(r);
-    for (int c = 0; c < w; ++c) {
-      const int base = ix - 1 + c;
-      dst[c] = wx[0] * src[clamp_col(base)] + wx[1] * src[clamp_col(base + 1)] + wx[2] * src[clamp_col(base + 2)] +
-               wx[3] * src[clamp_col(base + 3)];
+    double* dst = tmp.data() + static_cast<size_t>(r) * w;
+    if (inside) {
+      const float* p = src + ix - 1;
+      for (int c = 0; c < w; ++c) dst[c] = wx[0] * p[c] + wx[1] * p[c + 1] + wx[2] * p[c + 2] + wx[3] * p[c + 3];
+    } else {
+      for (int c = 0; c < w; ++c) {
+        const int base = ix - 1 + c;
+        dst[c] = wx[0] * src[clamp_col(base)] + wx[1] * src[clamp_col(base + 1)] + wx[2] * src[clamp_col(base + 2)] +
+                 wx[3] * src[clamp_col(base + 3)];
+      }
     }
   }
-  cv::Mat out(h, w, CV_32F);
+  out->create(h, w, CV_32F);
   for (int r = 0; r < h; ++r) {
-    float* dst = out.ptr<float>(r);
-    const double* s0 = tmp.ptr<double>(r);
-    const double* s1 = tmp.ptr<double>(r + 1);
-    const double* s2 = tmp.ptr<double>(r + 2);
-    const double* s3 = tmp.ptr<double>(r + 3);
+    float* dst = out->ptr<float>(r);
+    const double* s0 = tmp.data() + static_cast<size_t>(r) * w;
+    const double* s1 = s0 + w;
+    const double* s2 = s1 + w;
+    const double* s3 = s2 + w;
     for (int c = 0; c < w; ++c) dst[c] = static_cast<float>(wy[0] * s0[c] + wy[1] * s1[c] + wy[2] * s2[c] + wy[3] * s3[c]);
   }
+}
+
+cv::Mat SampleWindow(const cv::Mat& image, double cx, double cy, int w, int h) {
+  cv::Mat out;
+  SampleWindowInto(image, cx, cy, w, h, &out);
   return out;
 }
 
@@ -180,7 +193,8 @@ double RefineSubpixel(const cv::Mat& right, const cv::Mat& templ, double x, doub
   for (int iteration = 0; iteration < 5; ++iteration) {
     if (x - r - 1 < 0 || x + r + 1 > right.cols - 1) return x;
     // One extra column each side for central differences.
-    const cv::Mat wide = SampleWindow(right, x, y, 2 * r + 3, 2 * r + 1);
+    thread_local cv::Mat wide;
+    SampleWindowInto(right, x, y, 2 * r + 3, 2 * r + 1, &wide);
     const cv::Mat w = wide(cv::Rect(1, 0, 2 * r + 1, 2 * r + 1));
     cv::Scalar w_mean, w_std;
     cv::meanStdDev(w, w_mean, w_std);
