@@ -2,6 +2,7 @@
 // rover's trajectory from its images (stereo VO) or wheels + gyro
 // (docs/odometry.md). A Devon Island match folder runs stereo VO from its
 // precomputed matches.
+#include <cmath>
 #include <iostream>
 
 #include "traverse/app/command.h"
@@ -66,7 +67,13 @@ int RunOdometry(int argc, char** argv) {
           cams.push_back(cam0_from_rover * run.trajectory[k].pose * rover_from_cam);
         }
       } else {
-        for (const StampedPose& p : run.trajectory) cams.push_back(p.pose);
+        // Devon: the rover frame is the left camera levelled by the pitch in the report.
+        const double pitch = run.report["settings"]["camera_pitch_deg"].get<double>() * M_PI / 180.0;
+        const Rigid3d rover_from_cam(
+            Eigen::Matrix3d(Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()).toRotationMatrix() *
+                            RoverFromForwardCameraRotation()),
+            Eigen::Vector3d::Zero());
+        for (const StampedPose& p : run.trajectory) cams.push_back(rover_from_cam.Inverse() * p.pose * rover_from_cam);
       }
       WriteKittiPoses(ws / "trajectory.kitti", cams);
     }

@@ -158,7 +158,12 @@ OdometryRun RunOdometry(const Dataset& ds, const OdometryRunOptions& options, co
     for (int k = 0; k < n; ++k) times.push_back(ds.frames[static_cast<size_t>(k)].t);
     run.trajectory = dr->Integrate(times);
     run.report["settings"]["gyro"] = dr->uses_gyro();
-    run.report["frames"] = nlohmann::json::array();
+    nlohmann::json frames = nlohmann::json::array();
+    for (int k = 0; k < n; ++k) {
+      const Frame& f = ds.frames[static_cast<size_t>(k)];
+      frames.push_back({{"index", f.index}, {"t", f.t}, {"pose", PoseJson(run.trajectory[static_cast<size_t>(k)].pose)}});
+    }
+    run.report["frames"] = std::move(frames);
     Summarise(&run, &ds, options.method, MsSince(t0));
     return run;
   }
