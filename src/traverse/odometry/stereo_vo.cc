@@ -195,7 +195,7 @@ StereoVoStep StereoVisualOdometry::Process(int64_t id, const cv::Mat& left, cons
   }
 
   FrameData current = Analyse(left, right, &step);
-  current.left = left;
+  current.left = left.clone();  // the caller may reuse its buffer for the next frame
   current.id = id;
   const int min_points = std::max(options_.step.motion.min_inliers, 3);
   const bool usable = static_cast<int>(current.observations.size()) >= min_points;
