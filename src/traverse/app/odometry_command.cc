@@ -35,7 +35,6 @@ int RunOdometry(int argc, char** argv) {
 
   return RunCommand(cli, argc, argv, [&] {
     InitLogging(log_level);
-    options.stereo.bucketing.cell_height = options.stereo.bucketing.cell_width;
     options.Check();
     OdometryRun run;
     std::optional<Dataset> dataset;
@@ -61,9 +60,9 @@ int RunOdometry(int argc, char** argv) {
       std::vector<Rigid3d> cams;
       if (dataset) {
         const DatasetCamera& cam = dataset->LeftCamera();
+        const Rigid3d cam0_from_rover = dataset->RoverFromCamera(cam, dataset->frames[0]).Inverse();
         for (size_t k = 0; k < run.trajectory.size(); ++k) {
           const Rigid3d rover_from_cam = dataset->RoverFromCamera(cam, dataset->frames[k]);
-          const Rigid3d cam0_from_rover = dataset->RoverFromCamera(cam, dataset->frames[0]).Inverse();
           cams.push_back(cam0_from_rover * run.trajectory[k].pose * rover_from_cam);
         }
       } else {

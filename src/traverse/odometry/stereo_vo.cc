@@ -45,9 +45,10 @@ void StereoVoOptions::Check() const {
     throw Error("--features", "", fmt::format("one of surf, sift, orb, got '{}'", detector));
   }
   features.Check();
-  // The cell is square on the command line; keep height in step.
-  BucketingOptions b = bucketing;
-  b.Check();
+  // The cell is square (--bucket-size sets its width; the height follows).
+  BucketingOptions square = bucketing;
+  square.cell_height = square.cell_width;
+  square.Check();
   if (stereo_matching != "correlation" && stereo_matching != "descriptor") {
     throw Error("--stereo-matching", "", fmt::format("correlation or descriptor, got '{}'", stereo_matching));
   }

@@ -12,6 +12,7 @@
 
 #include "traverse/camera/stereo_rig.h"
 #include "traverse/geometry/se3.h"
+#include "traverse/io/json_file.h"
 #include "traverse/odometry/dead_reckoning.h"
 #include "traverse/odometry/metrics.h"
 #include "traverse/util/error.h"
@@ -94,11 +95,6 @@ void CheckImagesExist(const Dataset& ds, int frames, bool stereo) {
   }
 }
 
-nlohmann::json PoseJson(const Rigid3d& p) {
-  return {{"translation", {p.translation.x(), p.translation.y(), p.translation.z()}},
-          {"rotation_xyzw", {p.rotation.x(), p.rotation.y(), p.rotation.z(), p.rotation.w()}}};
-}
-
 void Summarise(OdometryRun* run, const Dataset* ds, const std::string& method, double total_ms) {
   run->frames = static_cast<int>(run->trajectory.size());
   run->distance_m = run->trajectory.PathLength();
@@ -133,11 +129,7 @@ void OdometryRunOptions::Check() const {
     throw Error("--method", "", fmt::format("stereo or deadreckoning, got '{}'", method));
   }
   if (max_frames < 0) throw Error("--max-frames", "", fmt::format("a count >= 0, got {}", max_frames));
-  if (method == "stereo") {
-    StereoVoOptions s = stereo;
-    s.bucketing.cell_height = s.bucketing.cell_width;
-    s.Check();
-  }
+  if (method == "stereo") stereo.Check();
 }
 
 OdometryRun RunOdometry(const Dataset& ds, const OdometryRunOptions& options, const OdometryProgress& progress) {
@@ -161,7 +153,7 @@ OdometryRun RunOdometry(const Dataset& ds, const OdometryRunOptions& options, co
     nlohmann::json frames = nlohmann::json::array();
     for (int k = 0; k < n; ++k) {
       const Frame& f = ds.frames[static_cast<size_t>(k)];
-      frames.push_back({{"index", f.index}, {"t", f.t}, {"pose", PoseJson(run.trajectory[static_cast<size_t>(k)].pose)}});
+      frames.push_back({{"index", f.index}, {"t", f.t}, {"pose", PoseToJson(run.trajectory[static_cast<size_t>(k)].pose)}});
     }
     run.report["frames"] = std::move(frames);
     Summarise(&run, &ds, options.method, MsSince(t0));
@@ -252,7 +244,7 @@ OdometryRun RunOdometry(const Dataset& ds, const OdometryRunOptions& options, co
     if (k > 0) {
       last_rover_motion = world_from_rover[static_cast<size_t>(k - 1)].Inverse() * world_from_rover[static_cast<size_t>(k)];
     }
-    jf["pose"] = PoseJson(world_from_rover[static_cast<size_t>(k)]);
+    jf["pose"] = PoseToJson(world_from_rover[static_cast<size_t>(k)]);
     frames.push_back(std::move(jf));
     run.trajectory.Add(f.t, world_from_rover[static_cast<size_t>(k)]);
     if (progress) progress(k + 1, n);
@@ -316,7 +308,7 @@ OdometryRun RunDevonOdometry(const DevonSequence& seq, const StereoStepOptions& 
   const Rigid3d rover_from_cam(Eigen::Matrix3d(level * RoverFromForwardCameraRotation()), Eigen::Vector3d::Zero());
   for (size_t k = 0; k < cam0_from_cam.size(); ++k) {
     const Rigid3d pose = rover_from_cam * cam0_from_cam[k] * rover_from_cam.Inverse();
-    frames[k]["pose"] = PoseJson(pose);
+    frames[k]["pose"] = PoseToJson(pose);
     run.trajectory.Add(static_cast<double>(k), pose);
   }
   run.report["settings"]["camera_pitch_deg"] = tilt * 180.0 / M_PI;
