@@ -34,6 +34,7 @@ void StereoVoOptions::Bind(OptionsBinder& b) {
   temporal_match.Bind(b);
   b.Add("prior-radius", &prior_radius_px, "VO: temporal search radius around the motion prior's prediction [px]");
   b.Add("refine-temporal", &refine_temporal, "VO: refine temporal matches by tracking the reference patch (LK)");
+  b.Add("refine-window", &refine_window_px, "VO: Lucas-Kanade window side for refinement and tracking [px], odd");
   b.Add("track", &track_with_prior, "VO: also track every reference point from the motion prior's prediction (LK)");
   b.Add("track-max-fb-error", &track_max_fb_error_px, "VO: forward-backward tracking tolerance [px]");
   step.Bind(b);
