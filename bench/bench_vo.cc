@@ -2,7 +2,9 @@
 // simulator's polygon terrain through the Devon-like rig, 20 cm apart):
 // correlation stereo matching of the bucketed left features, and one full
 // VO step (features, stereo, temporal matching and tracking, RANSAC + ML
-// motion). One thread (cv::setNumThreads(1)).
+// motion). One thread (cv::setNumThreads(1)). And one monocular direct VO
+// frame: the side-looking camera over the simulated flat ground, 1.5 cm
+// between frames, ~16 000 observation points on the 40 x 30 cm model.
 //
 //   ./bench_vo --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
@@ -12,7 +14,9 @@
 #include <opencv2/core.hpp>
 
 #include "traverse/features/feature.h"
+#include "traverse/odometry/mono_vo.h"
 #include "traverse/odometry/stereo_vo.h"
+#include "traverse/sim/scenario.h"
 #include "traverse/sim/render.h"
 #include "traverse/sim/terrain.h"
 #include "traverse/stereo/sparse_stereo.h"
@@ -107,6 +111,40 @@ void BM_VoStep(benchmark::State& state) {
   state.counters["ms_motion"] = step.ms_motion;
 }
 BENCHMARK(BM_VoStep)->Unit(benchmark::kMillisecond);
+
+void BM_MonoStep(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const sim::CameraSpec side = sim::SideLookingCamera();
+  sim::TerrainOptions to;
+  to.kind = sim::TerrainKind::kFlat;
+  to.bounds = sim::Bounds2d{-5.0, 5.0, -5.0, 5.0};
+  to.margin_m = 5.0;
+  const sim::Terrain terrain(to);
+  sim::RenderOptions ro;
+  ro.num_threads = 2;
+  ro.shadows = false;
+  ro.exposure_mode = sim::ExposureMode::kFixed;
+  cv::Mat img[2];
+  for (int k = 0; k < 2; ++k) {
+    ro.frame = k;
+    const Rigid3d world_from_rover(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.015 * k, 0.0, 0.0));
+    img[k] = sim::Render(terrain, side.intrinsics, world_from_rover * side.rover_from_camera, sim::Lighting{}, ro).image;
+  }
+  const GroundPatch patch =
+      MakeGroundPatch(PlaneFromRover(side.rover_from_camera, 0.0), side.intrinsics, GroundPatchOptions{});
+  MonoVisualOdometry vo(side.intrinsics, patch, MonoVoOptions{});
+  vo.Process(0, img[0]);
+  MonoVoStep step;
+  for (auto _ : state) {
+    // The same start every time: no motion prior (identity).
+    step = vo.Process(1, img[1], Rigid3d());
+    benchmark::DoNotOptimize(step.motion);
+  }
+  state.counters["points"] = step.points;
+  state.counters["iterations"] = step.iterations;
+  state.counters["ok"] = step.ok;
+}
+BENCHMARK(BM_MonoStep)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace traverse

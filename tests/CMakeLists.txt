@@ -3,6 +3,7 @@
 add_executable(traverse_e2e_test
   cli_eval_test.cc
   cli_info_test.cc
+  cli_mono_odometry_test.cc
   cli_odometry_test.cc
   cli_support.cc
 )

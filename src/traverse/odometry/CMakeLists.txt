@@ -2,6 +2,7 @@ traverse_module(odometry
   SRCS
     dead_reckoning.cc
     metrics.cc
+    mono_vo.cc
     motion_estimation.cc
     stereo_vo.cc
     synthetic_drift.cc
@@ -11,6 +12,7 @@ traverse_module(odometry
   TESTS
     dead_reckoning_test.cc
     metrics_test.cc
+    mono_vo_test.cc
     motion_estimation_test.cc
     stereo_vo_test.cc
   TEST_DEPS

@@ -6,6 +6,7 @@
 #include <optional>
 
 #include <fmt/format.h>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
@@ -15,6 +16,7 @@
 #include "traverse/io/json_file.h"
 #include "traverse/odometry/dead_reckoning.h"
 #include "traverse/odometry/metrics.h"
+#include "traverse/odometry/mono_vo.h"
 #include "traverse/util/error.h"
 #include "traverse/util/options.h"
 
@@ -114,20 +116,197 @@ void Summarise(OdometryRun* run, const Dataset* ds, const std::string& method, d
   }
 }
 
+// One camera method's result at one frame, in its camera's frame.
+struct CameraStep {
+  bool ok = false;
+  int64_t reference_id = -1;
+  Rigid3d motion;      // ref_from_cur of the method's camera
+  std::string reason;  // when !ok
+  nlohmann::json json;
+  double ms = 0.0;     // estimation time (image decoding excluded)
+};
+
+// What the frame loop needs of a camera method (stereo or mono VO).
+struct CameraMethod {
+  std::function<Rigid3d(const Frame&)> rover_from_camera;
+  std::function<int64_t()> reference_id;  // before the next step; -1: none
+  std::function<CameraStep(int, const Frame&, const std::optional<Rigid3d>&)> step;  // prior: ref_from_cur
+};
+
+// The frame loop shared by the camera methods: motion priors from dead
+// reckoning (or constant velocity), composition of each step through
+// rover_from_camera onto its reference frame's pose, flagged fallbacks.
+void RunCameraOdometry(const Dataset& ds, int n, const std::optional<DeadReckoning>& dr, bool use_dr,
+                       const CameraMethod& method, const OdometryProgress& progress, OdometryRun* run) {
+  nlohmann::json frames = nlohmann::json::array();
+  std::vector<Rigid3d> world_from_rover(static_cast<size_t>(n));
+  std::optional<Rigid3d> last_rover_motion;  // rover_{k-1}_from_rover_k of the last step
+  double total_ms = 0.0;
+  int fallbacks_dr = 0, fallbacks_cv = 0;
+  for (int k = 0; k < n; ++k) {
+    const Frame& f = ds.frames[static_cast<size_t>(k)];
+    // The prior, ref_from_cur of the camera: dead reckoning over the
+    // interval, else the last step's motion once per frame of the gap.
+    const int64_t ref = method.reference_id();
+    std::optional<Rigid3d> rover_ref_from_cur;
+    if (ref >= 0) {
+      const Frame& fr = ds.frames[static_cast<size_t>(ref)];
+      if (use_dr) rover_ref_from_cur = dr->RelativeMotion(fr.t, f.t);
+      if (!rover_ref_from_cur && last_rover_motion) {
+        Rigid3d m;
+        for (int64_t i = ref; i < k; ++i) m = m * *last_rover_motion;
+        rover_ref_from_cur = m;
+      }
+    }
+    std::optional<Rigid3d> prior;
+    if (rover_ref_from_cur) {
+      prior = method.rover_from_camera(ds.frames[static_cast<size_t>(ref)]).Inverse() * *rover_ref_from_cur *
+              method.rover_from_camera(f);
+    }
+    const CameraStep step = method.step(k, f, prior);
+    total_ms += step.ms;
+
+    nlohmann::json jf = {{"index", f.index}, {"t", f.t}, {"vo", step.json}};
+    if (k == 0) {
+      world_from_rover[0] = Rigid3d();
+    } else if (step.ok) {
+      world_from_rover[static_cast<size_t>(k)] = world_from_rover[static_cast<size_t>(step.reference_id)] *
+                                                 method.rover_from_camera(ds.frames[static_cast<size_t>(step.reference_id)]) *
+                                                 step.motion * method.rover_from_camera(f).Inverse();
+    } else {
+      // Fallback over the last frame interval.
+      const Frame& prev = ds.frames[static_cast<size_t>(k - 1)];
+      std::optional<Rigid3d> m;
+      std::string how;
+      if (dr) m = dr->RelativeMotion(prev.t, f.t);
+      if (m) {
+        how = "deadreckoning";
+        ++fallbacks_dr;
+      } else {
+        m = last_rover_motion.value_or(Rigid3d());
+        how = "constant-velocity";
+        ++fallbacks_cv;
+      }
+      world_from_rover[static_cast<size_t>(k)] = world_from_rover[static_cast<size_t>(k - 1)] * *m;
+      jf["fallback"] = how;
+      const std::string reason = step.reason.empty() ? "no usable reference frame yet" : step.reason;
+      jf["reason"] = reason;
+      ++run->failed_steps;
+      spdlog::warn("frame {} (t = {:.3f} s): VO step failed ({}); {} fallback", f.index, f.t, reason, how);
+    }
+    if (k > 0) {
+      last_rover_motion = world_from_rover[static_cast<size_t>(k - 1)].Inverse() * world_from_rover[static_cast<size_t>(k)];
+    }
+    jf["pose"] = PoseToJson(world_from_rover[static_cast<size_t>(k)]);
+    frames.push_back(std::move(jf));
+    run->trajectory.Add(f.t, world_from_rover[static_cast<size_t>(k)]);
+    if (progress) progress(k + 1, n);
+  }
+  run->report["frames"] = std::move(frames);
+  Summarise(run, &ds, run->report["settings"]["method"].get<std::string>(), total_ms);
+  run->report["summary"]["fallbacks"] = {{"deadreckoning", fallbacks_dr}, {"constant_velocity", fallbacks_cv}};
+}
+
+OdometryRun RunMono(const Dataset& ds, int n, const OdometryRunOptions& options, const std::optional<DeadReckoning>& dr,
+                    const OdometryProgress& progress, OdometryRun run) {
+  const std::string manifest = (ds.root / "dataset.json").string();
+  const DatasetCamera& camera = ds.LeftCamera();
+  CheckImagesExist(ds, n, false);
+  // Undistort once per frame when the camera has distortion; the estimator
+  // sees an ideal pinhole with the same K.
+  const PinholeCamera& raw = camera.intrinsics;
+  const PinholeCamera ideal(raw.fx(), raw.fy(), raw.cx(), raw.cy(), raw.width(), raw.height());
+  cv::Mat map1, map2;
+  if (raw.HasDistortion()) {
+    cv::initUndistortRectifyMap(raw.CvCameraMatrix(), raw.CvDistCoeffs(), cv::Mat(), ideal.CvCameraMatrix(),
+                                cv::Size(raw.width(), raw.height()), CV_16SC2, map1, map2);
+  }
+  auto read = [&](const std::string& path) {
+    cv::Mat img = ReadGrey(path);
+    if (!img.empty() && !map1.empty()) {
+      cv::Mat u;
+      cv::remap(img, u, map1, map2, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+      img = u;
+    }
+    return img;
+  };
+  const Rigid3d rover_from_cam0 = ds.RoverFromCamera(camera, ds.frames[0]);
+  CameraPlane plane;
+  std::string plane_source;
+  if (!options.ground_target.empty()) {
+    const cv::Mat target = read(options.ground_target);
+    plane = PlaneFromChessboard(target, ideal, options.target_cols, options.target_rows, options.target_square_m,
+                                options.ground_target);
+    plane_source = "chessboard";
+  } else {
+    plane = PlaneFromRover(rover_from_cam0, options.ground_height_m, manifest + ": cameras." + camera.name);
+    plane_source = "flat ground";
+  }
+  const GroundPatch patch = MakeGroundPatch(plane, ideal, options.mono.patch);
+  MonoVisualOdometry vo(ideal, patch, options.mono);
+  const bool use_dr = dr.has_value() && options.dead_reckoning_prior;
+  spdlog::info("mono odometry on '{}': {} frames, camera '{}', plane {:.3f} m from the camera ({}), model {:.2f} x {:.2f} m",
+               ds.name, n, camera.name, plane.distance, plane_source, options.mono.patch.width_m,
+               options.mono.patch.depth_m);
+  nlohmann::json vertices = nlohmann::json::array();
+  for (const Eigen::Vector3d& v : patch.vertices) vertices.push_back({v.x(), v.y(), v.z()});
+  run.report["settings"]["mono"] = {{"camera", camera.name},
+                                    {"plane", plane_source},
+                                    {"plane_normal", {plane.normal.x(), plane.normal.y(), plane.normal.z()}},
+                                    {"plane_distance_m", plane.distance},
+                                    {"model_vertices_m", vertices},
+                                    {"prior", use_dr ? "deadreckoning" : "constant-velocity"}};
+  CameraMethod method;
+  method.rover_from_camera = [&](const Frame& f) { return ds.RoverFromCamera(camera, f); };
+  method.reference_id = [&] { return vo.reference_id(); };
+  int reseeds = 0;
+  std::vector<double> points, iterations;
+  method.step = [&](int k, const Frame& f, const std::optional<Rigid3d>& prior) {
+    const cv::Mat img = read(ds.ImagePath(f.left).string());
+    const auto t0 = Clock::now();
+    const MonoVoStep s = vo.Process(k, img, prior);
+    if (s.reseeded && !s.first) ++reseeds;
+    if (s.ok) {
+      points.push_back(s.points);
+      iterations.push_back(s.iterations);
+    }
+    return CameraStep{s.ok, s.reference_id, s.motion, s.reason, s.ToJson(), MsSince(t0)};
+  };
+  RunCameraOdometry(ds, n, dr, use_dr, method, progress, &run);
+  auto mean = [](const std::vector<double>& v) {
+    double m = 0;
+    for (double x : v) m += x;
+    return v.empty() ? 0.0 : m / static_cast<double>(v.size());
+  };
+  run.report["summary"]["reseeds"] = reseeds;
+  run.report["summary"]["mean_points"] = mean(points);
+  run.report["summary"]["mean_iterations"] = mean(iterations);
+  return run;
+}
+
 }  // namespace
 
 void OdometryRunOptions::Bind(OptionsBinder& b) {
-  b.Add("method", &method, "odometry method: stereo, deadreckoning");
+  b.Add("method", &method, "odometry method: stereo, mono, deadreckoning");
   stereo.Bind(b);
+  mono.Bind(b);
+  b.Add("ground-height", &ground_height_m, "mono: height of the flat ground in the rover frame [m]");
+  b.Add("ground-target", &ground_target,
+        "mono: image of a chessboard lying on the ground, seen by the camera at the first frame: the plane's pose");
+  b.Add("target-cols", &target_cols, "mono: inner corners of the ground chessboard per row");
+  b.Add("target-rows", &target_rows, "mono: inner corners of the ground chessboard per column");
+  b.Add("target-square", &target_square_m, "mono: ground chessboard square size [m]");
   b.Add("dead-reckoning-prior", &dead_reckoning_prior,
         "stereo: use wheels + gyro as the matching prior and the fallback when the dataset has them");
   b.Add("max-frames", &max_frames, "process at most this many frames (0: all)");
 }
 
 void OdometryRunOptions::Check() const {
-  if (method != "stereo" && method != "deadreckoning") {
-    throw Error("--method", "", fmt::format("stereo or deadreckoning, got '{}'", method));
+  if (method != "stereo" && method != "mono" && method != "deadreckoning") {
+    throw Error("--method", "", fmt::format("stereo, mono or deadreckoning, got '{}'", method));
   }
+  if (method == "mono") mono.Check();
+  if (!std::isfinite(ground_height_m)) throw Error("--ground-height", "", "a finite height [m]");
   if (max_frames < 0) throw Error("--max-frames", "", fmt::format("a count >= 0, got {}", max_frames));
   if (method == "stereo") stereo.Check();
 }
@@ -160,6 +339,8 @@ OdometryRun RunOdometry(const Dataset& ds, const OdometryRunOptions& options, co
     return run;
   }
 
+  if (options.method == "mono") return RunMono(ds, n, options, dr, progress, std::move(run));
+
   const RectifiedPair pair = MakeRectifiedPair(ds);
   CheckImagesExist(ds, n, true);
   spdlog::info("stereo odometry on '{}': {} frames, {} features, f = {:.1f} px, b = {:.3f} m", ds.name, n,
@@ -168,7 +349,6 @@ OdometryRun RunOdometry(const Dataset& ds, const OdometryRunOptions& options, co
   const bool use_dr = dr.has_value() && options.dead_reckoning_prior;
   StereoVisualOdometry vo(pair.geometry, options.stereo);
   const Rigid3d left_from_rect(Eigen::Matrix3d(pair.rect_from_left.transpose()), Eigen::Vector3d::Zero());
-  auto rover_from_rect = [&](const Frame& f) { return ds.RoverFromCamera(left_camera, f) * left_from_rect; };
 
   run.report["settings"]["stereo"] = {
       {"features", options.stereo.detector},
@@ -177,13 +357,10 @@ OdometryRun RunOdometry(const Dataset& ds, const OdometryRunOptions& options, co
       {"focal_px", pair.geometry.fx_px},
       {"baseline_m", pair.geometry.baseline_m},
       {"prior", use_dr ? "deadreckoning" : "constant-velocity"}};
-  nlohmann::json frames = nlohmann::json::array();
-  std::vector<Rigid3d> world_from_rover(static_cast<size_t>(n));
-  std::optional<Rigid3d> last_rover_motion;  // rover_{k-1}_from_rover_k of the last step
-  double total_ms = 0.0;
-  int fallbacks_dr = 0, fallbacks_cv = 0;
-  for (int k = 0; k < n; ++k) {
-    const Frame& f = ds.frames[static_cast<size_t>(k)];
+  CameraMethod method;
+  method.rover_from_camera = [&](const Frame& f) { return ds.RoverFromCamera(left_camera, f) * left_from_rect; };
+  method.reference_id = [&] { return vo.reference_id(); };
+  method.step = [&](int k, const Frame& f, const std::optional<Rigid3d>& prior) {
     cv::Mat left = ReadGrey(ds.ImagePath(f.left));
     cv::Mat right = ReadGrey(ds.ImagePath(f.right));
     const auto t0 = Clock::now();
@@ -193,65 +370,11 @@ OdometryRun RunOdometry(const Dataset& ds, const OdometryRunOptions& options, co
       left = l;
       right = r;
     }
-    // The prior, ref_from_cur of the rectified camera: dead reckoning over
-    // the interval, else the last step's motion once per frame of the gap.
-    const int64_t ref = vo.reference_id();
-    std::optional<Rigid3d> rover_ref_from_cur;
-    if (ref >= 0) {
-      const Frame& fr = ds.frames[static_cast<size_t>(ref)];
-      if (use_dr) rover_ref_from_cur = dr->RelativeMotion(fr.t, f.t);
-      if (!rover_ref_from_cur && last_rover_motion) {
-        Rigid3d m;
-        for (int64_t i = ref; i < k; ++i) m = m * *last_rover_motion;
-        rover_ref_from_cur = m;
-      }
-    }
-    std::optional<Rigid3d> prior;
-    if (rover_ref_from_cur) {
-      prior = rover_from_rect(ds.frames[static_cast<size_t>(ref)]).Inverse() * *rover_ref_from_cur * rover_from_rect(f);
-    }
-    const StereoVoStep step = vo.Process(k, left, right, prior);
-    total_ms += MsSince(t0);
-
-    nlohmann::json jf = {{"index", f.index}, {"t", f.t}, {"vo", step.ToJson()}};
-    if (k == 0) {
-      world_from_rover[0] = Rigid3d();
-    } else if (step.ok) {
-      world_from_rover[static_cast<size_t>(k)] = world_from_rover[static_cast<size_t>(step.reference_id)] *
-                                                 rover_from_rect(ds.frames[static_cast<size_t>(step.reference_id)]) *
-                                                 step.motion * rover_from_rect(f).Inverse();
-    } else {
-      // Fallback over the last frame interval.
-      const Frame& prev = ds.frames[static_cast<size_t>(k - 1)];
-      std::optional<Rigid3d> m;
-      std::string how;
-      if (dr) m = dr->RelativeMotion(prev.t, f.t);
-      if (m) {
-        how = "deadreckoning";
-        ++fallbacks_dr;
-      } else {
-        m = last_rover_motion.value_or(Rigid3d());
-        how = "constant-velocity";
-        ++fallbacks_cv;
-      }
-      world_from_rover[static_cast<size_t>(k)] = world_from_rover[static_cast<size_t>(k - 1)] * *m;
-      jf["fallback"] = how;
-      const std::string reason = step.reason.empty() ? "no usable reference frame yet" : step.reason;
-      jf["reason"] = reason;
-      ++run.failed_steps;
-      spdlog::warn("frame {} (t = {:.3f} s): VO step failed ({}); {} fallback", f.index, f.t, reason, how);
-    }
-    if (k > 0) {
-      last_rover_motion = world_from_rover[static_cast<size_t>(k - 1)].Inverse() * world_from_rover[static_cast<size_t>(k)];
-    }
-    jf["pose"] = PoseToJson(world_from_rover[static_cast<size_t>(k)]);
-    frames.push_back(std::move(jf));
-    run.trajectory.Add(f.t, world_from_rover[static_cast<size_t>(k)]);
-    if (progress) progress(k + 1, n);
-  }
-  run.report["frames"] = std::move(frames);
-  Summarise(&run, &ds, options.method, total_ms);
-  run.report["summary"]["fallbacks"] = {{"deadreckoning", fallbacks_dr}, {"constant_velocity", fallbacks_cv}};
+    const StereoVoStep s = vo.Process(k, left, right, prior);
+    CameraStep out{s.ok, s.reference_id, s.motion, s.reason, s.ToJson(), MsSince(t0)};
+    return out;
+  };
+  RunCameraOdometry(ds, n, dr, use_dr, method, progress, &run);
   return run;
 }
 

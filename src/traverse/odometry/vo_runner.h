@@ -13,6 +13,11 @@
 //   composed onto the reference frame's pose. The motion prior for the
 //   temporal search is the wheel + gyro dead reckoning when the dataset has
 //   wheels, else the previous step (constant velocity).
+// - mono: MonoVisualOdometry (mono_vo.h) on the dataset's left (or only)
+//   camera, undistorted first when it has distortion; the surface model
+//   lies on the flat ground below the camera (rover_from_camera at the
+//   first frame, ground_height_m) or on a chessboard's plane
+//   (ground_target). Motions compose through rover_from_camera as for stereo.
 // - deadreckoning: wheel odometry + gyro heading (dead_reckoning.h).
 //
 // Fallback. A VO step that fails (too few inliers, black, duplicated or
@@ -34,6 +39,7 @@
 #include "traverse/geometry/trajectory.h"
 #include "traverse/io/dataset.h"
 #include "traverse/io/devon.h"
+#include "traverse/odometry/mono_vo.h"
 #include "traverse/odometry/stereo_vo.h"
 
 namespace traverse {
@@ -41,8 +47,16 @@ namespace traverse {
 class OptionsBinder;
 
 struct OdometryRunOptions {
-  std::string method = "stereo";  // stereo | deadreckoning
+  std::string method = "stereo";  // stereo | mono | deadreckoning
   StereoVoOptions stereo;
+  MonoVoOptions mono;
+  // mono: the ground plane z = ground_height_m in the rover frame, or, when
+  // ground_target names an image, the plane of a chessboard lying on the
+  // ground in the camera's view at the first frame.
+  double ground_height_m = 0.0;
+  std::string ground_target;
+  int target_cols = 9, target_rows = 6;
+  double target_square_m = 0.03;
   // Use wheels + gyro as the temporal matching prior and fallback when present.
   bool dead_reckoning_prior = true;
   // Process at most this many frames (0: all).

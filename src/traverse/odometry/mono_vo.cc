@@ -1,0 +1,749 @@
+#include "traverse/odometry/mono_vo.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include <fmt/format.h>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "traverse/geometry/se3.h"
+#include "traverse/image/pyramid.h"
+#include "traverse/util/error.h"
+#include "traverse/util/options.h"
+
+namespace traverse {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// One pyramid level of a frame: intensity and central-difference gradients,
+// interleaved (I, gx, gy) per pixel so one bilinear lookup reads all three.
+struct Level {
+  int width = 0, height = 0;
+  double fx = 0, fy = 0, cx = 0, cy = 0;  // intrinsics of this level
+  double scale = 1.0;                     // level-0 pixels per level pixel
+  std::vector<float> igg;                 // 3 floats per pixel, row-major
+};
+
+std::vector<Level> BuildLevels(const cv::Mat& grey, const PinholeCamera& camera, int num_levels, double blur_sigma) {
+  cv::Mat f;
+  grey.convertTo(f, CV_32F);
+  if (blur_sigma > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), blur_sigma, blur_sigma, cv::BORDER_REFLECT_101);
+  PyramidOptions po;
+  po.num_levels = num_levels;
+  po.min_size = 16;
+  const ImagePyramid pyramid(f, po);
+  std::vector<Level> levels(static_cast<size_t>(pyramid.num_levels()));
+  for (int l = 0; l < pyramid.num_levels(); ++l) {
+    const cv::Mat& img = pyramid.level(l);
+    Level& lv = levels[static_cast<size_t>(l)];
+    lv.width = img.cols;
+    lv.height = img.rows;
+    const double sx = pyramid.scale_x(l), sy = pyramid.scale_y(l);
+    lv.scale = sx;
+    lv.fx = camera.fx() / sx;
+    lv.fy = camera.fy() / sy;
+    lv.cx = (camera.cx() + 0.5) / sx - 0.5;
+    lv.cy = (camera.cy() + 0.5) / sy - 0.5;
+    lv.igg.assign(static_cast<size_t>(img.cols) * img.rows * 3, 0.0f);
+    const int w = img.cols, h = img.rows;
+    for (int v = 0; v < h; ++v) {
+      const float* row = img.ptr<float>(v);
+      const float* up = img.ptr<float>(std::max(v - 1, 0));
+      const float* down = img.ptr<float>(std::min(v + 1, h - 1));
+      const float dy_scale = (v == 0 || v == h - 1) ? 1.0f : 0.5f;
+      float* out = lv.igg.data() + static_cast<size_t>(v) * w * 3;
+      for (int u = 0; u < w; ++u) {
+        const int ul = std::max(u - 1, 0), ur = std::min(u + 1, w - 1);
+        const float dx_scale = (u == 0 || u == w - 1) ? 1.0f : 0.5f;
+        out[3 * u] = row[u];
+        out[3 * u + 1] = (row[ur] - row[ul]) * dx_scale;
+        out[3 * u + 2] = (down[u] - up[u]) * dy_scale;
+      }
+    }
+  }
+  return levels;
+}
+
+// Bilinear lookup of (I, gx, gy); requires 0 <= u < width - 1, 0 <= v < height - 1.
+inline void Sample(const Level& lv, float u, float v, float* out) {
+  const int u0 = static_cast<int>(u), v0 = static_cast<int>(v);
+  const float fu = u - u0, fv = v - v0;
+  const float w00 = (1 - fu) * (1 - fv), w10 = fu * (1 - fv), w01 = (1 - fu) * fv, w11 = fu * fv;
+  const float* p = lv.igg.data() + (static_cast<size_t>(v0) * lv.width + u0) * 3;
+  const float* q = p + static_cast<size_t>(lv.width) * 3;
+  for (int c = 0; c < 3; ++c) out[c] = w00 * p[c] + w10 * p[3 + c] + w01 * q[c] + w11 * q[3 + c];
+}
+
+// Observation points of one level, structure of arrays.
+struct Points {
+  std::vector<float> x, y, z;    // on the model, reference camera frame
+  std::vector<float> i0, gx, gy; // stored intensity and gradient
+  std::vector<uint8_t> triangle; // 0: (v0 v1 v2), 1: (v0 v2 v3)
+  std::vector<float> b1, b2;     // barycentric coordinates of v1/v2 (tri 0) or v2/v3 (tri 1); b0 = 1 - b1 - b2
+  float mean_i0 = 0.0f;          // mean stored intensity
+  size_t size() const { return x.size(); }
+};
+
+// Mean Huber cost of residual magnitudes (threshold k; 0: least squares).
+double RobustCost(const std::vector<float>& abs_residuals, double k) {
+  if (abs_residuals.empty()) return std::numeric_limits<double>::infinity();
+  double c = 0.0;
+  for (float r : abs_residuals) c += (k > 0 && r > k) ? k * (r - 0.5 * k) : 0.5 * r * r;
+  return c / static_cast<double>(abs_residuals.size());
+}
+
+// Coarse pyramid levels with fewer observation points are not used.
+constexpr size_t kMinLevelPoints = 200;
+
+double ImageStddev(const cv::Mat& grey) {
+  cv::Scalar mean, sd;
+  cv::meanStdDev(grey, mean, sd);
+  return sd[0];
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------
+// Plane and patch.
+
+CameraPlane PlaneFromRover(const Rigid3d& rover_from_camera, double ground_height_m, const std::string& source) {
+  // Rover-frame plane z = h; X_r = R X_c + t  =>  (Rᵀ e_z)·X_c = h − t_z.
+  const Eigen::Vector3d n_up = rover_from_camera.rotation.conjugate() * Eigen::Vector3d::UnitZ();
+  const double height = rover_from_camera.translation.z() - ground_height_m;
+  if (!(height > 1e-3) || !std::isfinite(height)) {
+    throw Error(source, "rover_from_camera",
+                fmt::format("a camera above the ground plane z = {} m (rover frame); it is {:.3f} m above it, so the "
+                            "plane is not in front of the camera",
+                            ground_height_m, height));
+  }
+  return CameraPlane{-n_up, height};
+}
+
+CameraPlane PlaneFromChessboard(const cv::Mat& image, const PinholeCamera& camera, int inner_cols, int inner_rows,
+                                double square_m, const std::string& source) {
+  if (image.empty()) throw Error(source, "", "a readable image of the ground target");
+  if (inner_cols < 2 || inner_rows < 2) {
+    throw Error("--target-corners", "", fmt::format("at least 2x2 inner corners, got {}x{}", inner_cols, inner_rows));
+  }
+  if (!(square_m > 0.0)) throw Error("--target-square", "", fmt::format("a positive square size [m], got {}", square_m));
+  cv::Mat grey = image;
+  if (grey.channels() == 3) cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
+  std::vector<cv::Point2f> corners;
+  const cv::Size pattern(inner_cols, inner_rows);
+  if (!cv::findChessboardCorners(grey, pattern, corners,
+                                 cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE)) {
+    throw Error(source, "", fmt::format("a chessboard with {}x{} inner corners in view", inner_cols, inner_rows));
+  }
+  cv::cornerSubPix(grey, corners, cv::Size(5, 5), cv::Size(-1, -1),
+                   cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-3));
+  std::vector<cv::Point3f> object;
+  for (int r = 0; r < inner_rows; ++r) {
+    for (int c = 0; c < inner_cols; ++c) {
+      object.emplace_back(static_cast<float>(c * square_m), static_cast<float>(r * square_m), 0.0f);
+    }
+  }
+  // The detector's corner order may be mirrored with respect to the board
+  // model (it fixes the order only up to the pattern's symmetries): fit both
+  // orders and keep the one that reprojects.
+  cv::Mat rvec, tvec;
+  double best_rms = std::numeric_limits<double>::infinity();
+  for (int mirrored = 0; mirrored < 2; ++mirrored) {
+    std::vector<cv::Point2f> ordered = corners;
+    if (mirrored) {
+      for (int r = 0; r < inner_rows; ++r) {
+        std::reverse(ordered.begin() + r * inner_cols, ordered.begin() + (r + 1) * inner_cols);
+      }
+    }
+    cv::Mat rv, tv;
+    if (!cv::solvePnP(object, ordered, camera.CvCameraMatrix(), camera.CvDistCoeffs(), rv, tv, false,
+                      cv::SOLVEPNP_IPPE)) {
+      continue;
+    }
+    std::vector<cv::Point2f> reprojected;
+    cv::projectPoints(object, rv, tv, camera.CvCameraMatrix(), camera.CvDistCoeffs(), reprojected);
+    double sq = 0.0;
+    for (size_t i = 0; i < ordered.size(); ++i) {
+      const cv::Point2f d = reprojected[i] - ordered[i];
+      sq += d.dot(d);
+    }
+    const double rms = std::sqrt(sq / static_cast<double>(ordered.size()));
+    if (rms < best_rms) {
+      best_rms = rms;
+      rvec = rv;
+      tvec = tv;
+    }
+  }
+  if (!(best_rms < 1.0)) {
+    throw Error(source, "", fmt::format("a flat chessboard (its corners reproject to {:.2f} px RMS, > 1 px)", best_rms));
+  }
+  cv::Mat rot;
+  cv::Rodrigues(rvec, rot);
+  Eigen::Vector3d n(rot.at<double>(0, 2), rot.at<double>(1, 2), rot.at<double>(2, 2));
+  const Eigen::Vector3d t(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2));
+  double d = n.dot(t);
+  if (d < 0) {
+    n = -n;
+    d = -d;
+  }
+  if (!(d > 1e-3)) throw Error(source, "", "a chessboard plane in front of the camera");
+  return CameraPlane{n.normalized(), d};
+}
+
+void GroundPatchOptions::Bind(OptionsBinder& b) {
+  b.Add("patch-width", &width_m, "mono: surface model width across the line of sight [m]");
+  b.Add("patch-depth", &depth_m, "mono: surface model depth along the line of sight, on the ground [m]");
+  b.Add("patch-distance", &distance_m,
+        "mono: horizontal distance from the camera to the model's centre [m] (0: where the optical axis meets the "
+        "ground)");
+}
+
+void GroundPatchOptions::Check() const {
+  if (!(width_m > 0.0) || !std::isfinite(width_m)) {
+    throw Error("--patch-width", "", fmt::format("a positive width [m], got {}", width_m));
+  }
+  if (!(depth_m > 0.0) || !std::isfinite(depth_m)) {
+    throw Error("--patch-depth", "", fmt::format("a positive depth [m], got {}", depth_m));
+  }
+  if (!(distance_m >= 0.0) || !std::isfinite(distance_m)) {
+    throw Error("--patch-distance", "", fmt::format("a distance >= 0 [m], got {}", distance_m));
+  }
+}
+
+GroundPatch MakeGroundPatch(const CameraPlane& plane, const PinholeCamera& camera, const GroundPatchOptions& o) {
+  o.Check();
+  const Eigen::Vector3d n = plane.normal.normalized();
+  const Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();
+  // Line of sight on the plane: the optical axis projected onto it.
+  Eigen::Vector3d forward = axis - axis.dot(n) * n;
+  if (forward.norm() < 1e-6) forward = Eigen::Vector3d::UnitY() - n.y() * n;  // looking straight down
+  forward.normalize();
+  const Eigen::Vector3d foot = plane.distance * n;  // the camera's foot point on the plane
+  Eigen::Vector3d centre;
+  if (o.distance_m > 0.0) {
+    centre = foot + o.distance_m * forward;
+  } else {
+    // Where the optical axis meets the plane; it must look down at it.
+    if (!(n.z() > 0.05)) {
+      throw Error("--patch-distance", "",
+                  "a distance to the model for a camera whose optical axis does not meet the ground in front of it");
+    }
+    centre = (plane.distance / n.z()) * axis;
+  }
+  const Eigen::Vector3d across = n.cross(forward).normalized() * (n.cross(forward).dot(Eigen::Vector3d::UnitX()) < 0 ? -1.0 : 1.0);
+  const Eigen::Vector3d a = 0.5 * o.width_m * across, d = 0.5 * o.depth_m * forward;
+  GroundPatch patch;
+  patch.plane = CameraPlane{n, plane.distance};
+  // v0 near-left, v1 near-right, v2 far-right, v3 far-left (image left/right).
+  patch.vertices = {centre - a - d, centre + a - d, centre + a + d, centre - a + d};
+  for (size_t i = 0; i < 4; ++i) {
+    const Eigen::Vector3d& v = patch.vertices[i];
+    const std::string which = fmt::format("surface model vertex {} at ({:.2f}, {:.2f}, {:.2f}) m in the camera frame", i,
+                                          v.x(), v.y(), v.z());
+    if (!(v.z() > 1e-3)) {
+      throw Error("--patch-distance", "", which + " in front of the camera (the plane is behind it)");
+    }
+    const Eigen::Vector2d px = camera.ProjectUnchecked(v);
+    if (!camera.InImage(px, 1.0)) {
+      throw Error("--patch-width/--patch-depth/--patch-distance", "",
+                  which + fmt::format(" inside the {}x{} image, it projects to ({:.0f}, {:.0f})", camera.width(),
+                                      camera.height(), px.x(), px.y()));
+    }
+  }
+  return patch;
+}
+
+// ---------------------------------------------------------------------------
+// Options and step report.
+
+void MonoVoOptions::Bind(OptionsBinder& b) {
+  patch.Bind(b);
+  b.Add("min-gradient", &min_gradient, "mono: observation points have a gradient magnitude above this [DN/px]");
+  b.Add("max-points", &max_points, "mono: at most this many observation points at full resolution (0: all)");
+  b.Add("min-points", &min_points, "mono: a model with fewer observation points is unusable (textureless)");
+  b.Add("mono-blur", &blur_sigma_px,
+        "mono: Gaussian blur of every frame before the gradients and interpolation [px] (0: none)");
+  b.Add("mono-levels", &pyramid_levels, "mono: pyramid levels, coarse to fine (1: full resolution only)");
+  b.Add("mono-iterations", &max_iterations, "mono: Gauss-Newton iterations per level at most");
+  b.Add("mono-convergence", &convergence_px, "mono: converged when a step moves the model by less than this [px]");
+  b.Add("mono-huber", &huber_k, "mono: Huber threshold in robust sigmas (0: plain least squares)");
+  b.Add("mono-gain", &estimate_gain, "mono: estimate a global gain and offset (illumination change)");
+  b.Add("mono-max-residual", &max_residual_dn, "mono: a step with a larger final residual RMS failed [DN]");
+}
+
+void MonoVoOptions::Check() const {
+  patch.Check();
+  if (!(min_gradient >= 0.0f)) throw Error("--min-gradient", "", fmt::format("a gradient >= 0, got {}", min_gradient));
+  if (max_points < 0) throw Error("--max-points", "", fmt::format("a count >= 0, got {}", max_points));
+  if (min_points < 10) throw Error("--min-points", "", fmt::format("at least 10 points, got {}", min_points));
+  if (max_points > 0 && max_points < min_points) {
+    throw Error("--max-points", "", fmt::format("0 or at least --min-points ({}), got {}", min_points, max_points));
+  }
+  if (!(blur_sigma_px >= 0.0 && blur_sigma_px <= 5.0)) {
+    throw Error("--mono-blur", "", fmt::format("a blur of 0 to 5 px, got {}", blur_sigma_px));
+  }
+  if (pyramid_levels < 1 || pyramid_levels > 8) {
+    throw Error("--mono-levels", "", fmt::format("1 to 8 levels, got {}", pyramid_levels));
+  }
+  if (max_iterations < 1) throw Error("--mono-iterations", "", fmt::format("at least 1, got {}", max_iterations));
+  if (!(convergence_px > 0.0)) {
+    throw Error("--mono-convergence", "", fmt::format("a positive tolerance [px], got {}", convergence_px));
+  }
+  if (!(huber_k >= 0.0)) throw Error("--mono-huber", "", fmt::format("a threshold >= 0, got {}", huber_k));
+  if (!(max_residual_dn > 0.0)) {
+    throw Error("--mono-max-residual", "", fmt::format("a positive residual [DN], got {}", max_residual_dn));
+  }
+  if (!(min_visible_fraction > 0.0 && min_visible_fraction <= 1.0)) {
+    throw Error("mono options", "min_visible_fraction", fmt::format("a fraction in (0, 1], got {}", min_visible_fraction));
+  }
+  if (!(min_image_stddev >= 0.0)) {
+    throw Error("--min-image-stddev", "", fmt::format("a non-negative spread [DN], got {}", min_image_stddev));
+  }
+}
+
+nlohmann::json MonoVoStep::ToJson() const {
+  nlohmann::json j = {{"ok", ok},
+                      {"points", points},
+                      {"visible", visible},
+                      {"iterations", iterations},
+                      {"level_iterations", level_iterations},
+                      {"residual_rms_dn", residual_rms_dn},
+                      {"gain", gain},
+                      {"offset_dn", offset_dn},
+                      {"ms", ms_total}};
+  if (!ok && !first) j["reason"] = reason;
+  if (reference_id >= 0) j["reference"] = reference_id;
+  if (reseeded) j["reseeded"] = true;
+  return j;
+}
+
+// ---------------------------------------------------------------------------
+// The estimator.
+
+struct MonoVisualOdometry::State {
+  PinholeCamera camera;
+  GroundPatch seed;
+  MonoVoOptions options;
+
+  bool has_reference = false;
+  int64_t reference_id = -1;
+  std::vector<Points> points;  // per level
+  Rigid3d cur_from_ref;        // of the last frame processed successfully
+  std::optional<Rigid3d> velocity;  // cur_from_prev of the last successful step
+  int frames_since_good = 1;   // frames since the last successful estimate (for the extrapolation)
+  double gain = 1.0, offset = 0.0;
+
+  State(const PinholeCamera& c, const GroundPatch& s, const MonoVoOptions& o) : camera(c), seed(s), options(o) {}
+
+  // Selects observation points on the seed model from the frame's levels;
+  // false (and no change) when there are too few.
+  bool Seed(const std::vector<Level>& levels, int64_t id, std::string* why) {
+    std::vector<Points> selected(levels.size());
+    const auto& vtx = seed.vertices;
+    const Eigen::Vector3d A = vtx[1] - vtx[0], B = vtx[3] - vtx[0];
+    // Local coordinates (α, β) of a point X = v0 + αA + βB on the rectangle.
+    Eigen::Matrix<double, 2, 3> to_local;
+    {
+      Eigen::Matrix<double, 3, 2> basis;
+      basis << A, B;
+      to_local = (basis.transpose() * basis).inverse() * basis.transpose();
+    }
+    const Eigen::Vector3d n = seed.plane.normal;
+    const double thr2 = static_cast<double>(options.min_gradient) * options.min_gradient;
+    for (size_t l = 0; l < levels.size(); ++l) {
+      const Level& lv = levels[l];
+      // Bounding box of the projected model at this level.
+      double umin = 1e30, umax = -1e30, vmin = 1e30, vmax = -1e30;
+      for (const Eigen::Vector3d& v : vtx) {
+        const double u = lv.fx * v.x() / v.z() + lv.cx, w = lv.fy * v.y() / v.z() + lv.cy;
+        umin = std::min(umin, u);
+        umax = std::max(umax, u);
+        vmin = std::min(vmin, w);
+        vmax = std::max(vmax, w);
+      }
+      const int u0 = std::max(1, static_cast<int>(std::floor(umin))), u1 = std::min(lv.width - 2, static_cast<int>(std::ceil(umax)));
+      const int v0 = std::max(1, static_cast<int>(std::floor(vmin))), v1 = std::min(lv.height - 2, static_cast<int>(std::ceil(vmax)));
+      Points& p = selected[l];
+      for (int v = v0; v <= v1; ++v) {
+        for (int u = u0; u <= u1; ++u) {
+          const float* s = lv.igg.data() + (static_cast<size_t>(v) * lv.width + u) * 3;
+          if (static_cast<double>(s[1]) * s[1] + static_cast<double>(s[2]) * s[2] <= thr2) continue;
+          const Eigen::Vector3d ray((u - lv.cx) / lv.fx, (v - lv.cy) / lv.fy, 1.0);
+          const double nr = n.dot(ray);
+          if (!(nr > 1e-9)) continue;
+          const Eigen::Vector3d X = (seed.plane.distance / nr) * ray;
+          const Eigen::Vector2d ab = to_local * (X - vtx[0]);
+          if (ab.x() < 0 || ab.x() > 1 || ab.y() < 0 || ab.y() > 1) continue;
+          const bool tri0 = ab.x() >= ab.y();
+          p.x.push_back(static_cast<float>(X.x()));
+          p.y.push_back(static_cast<float>(X.y()));
+          p.z.push_back(static_cast<float>(X.z()));
+          p.i0.push_back(s[0]);
+          p.gx.push_back(s[1]);
+          p.gy.push_back(s[2]);
+          p.triangle.push_back(tri0 ? 0 : 1);
+          p.b1.push_back(static_cast<float>(tri0 ? ab.x() - ab.y() : ab.x()));
+          p.b2.push_back(static_cast<float>(tri0 ? ab.y() : ab.y() - ab.x()));
+        }
+      }
+      // Evenly thin to the budget (full resolution: max_points; level l: a 4^l share).
+      if (options.max_points > 0) {
+        const size_t budget = std::max<size_t>(static_cast<size_t>(options.max_points) >> (2 * l), 50);
+        if (p.size() > budget) {
+          Points q;
+          const double stride = static_cast<double>(p.size()) / budget;
+          for (size_t k = 0; k < budget; ++k) {
+            const size_t i = static_cast<size_t>(k * stride);
+            q.x.push_back(p.x[i]); q.y.push_back(p.y[i]); q.z.push_back(p.z[i]);
+            q.i0.push_back(p.i0[i]); q.gx.push_back(p.gx[i]); q.gy.push_back(p.gy[i]);
+            q.triangle.push_back(p.triangle[i]); q.b1.push_back(p.b1[i]); q.b2.push_back(p.b2[i]);
+          }
+          p = std::move(q);
+        }
+      }
+    }
+    for (Points& p : selected) {
+      double m = 0.0;
+      for (float v : p.i0) m += v;
+      p.mean_i0 = p.size() > 0 ? static_cast<float>(m / static_cast<double>(p.size())) : 0.0f;
+    }
+    if (selected[0].size() < static_cast<size_t>(options.min_points)) {
+      *why = fmt::format("textureless: {} observation points on the surface model (gradient > {} DN/px), fewer than {}",
+                         selected[0].size(), options.min_gradient, options.min_points);
+      return false;
+    }
+    // Coarse levels with too few points are not used.
+    while (selected.size() > 1 && selected.back().size() < kMinLevelPoints) selected.pop_back();
+    points = std::move(selected);
+    has_reference = true;
+    reference_id = id;
+    cur_from_ref = Rigid3d();
+    gain = 1.0;
+    offset = 0.0;
+    return true;
+  }
+
+  // The current model in the reference camera frame (the seed pose).
+  const GroundPatch& Patch() const { return seed; }
+
+  bool VerticesInView(const Rigid3d& cur_from_ref_pose) const {
+    for (const Eigen::Vector3d& v : seed.vertices) {
+      const Eigen::Vector3d c = cur_from_ref_pose * v;
+      if (!(c.z() > 1e-3)) return false;
+      if (!camera.InImage(camera.ProjectUnchecked(c), 1.0)) return false;
+    }
+    return true;
+  }
+
+  struct Evaluation {
+    int visible = 0;
+    double rms = 0.0;    // plain residual RMS over visible points [DN]
+    double sigma = 0.0;  // robust sigma of the residuals (1.4826 · MAD)
+    double moment_gain = 1.0, moment_offset = 0.0;
+  };
+
+  // One pass over the points of `l`: residuals at pose T, gain a, offset b;
+  // accumulates the normal equations (H: 8×8 upper triangle, g) when asked.
+  Evaluation Accumulate(const Level& lv, const Points& p, const Rigid3d& T, double a, double b, double huber,
+                        bool gain_terms, Eigen::Matrix<double, 8, 8>* H, Eigen::Matrix<double, 8, 1>* g,
+                        std::vector<float>* abs_residuals) const {
+    const Eigen::Matrix3f R = T.RotationMatrix().cast<float>();
+    const Eigen::Vector3f t = T.translation.cast<float>();
+    const float fx = static_cast<float>(lv.fx), fy = static_cast<float>(lv.fy);
+    const float cx = static_cast<float>(lv.cx), cy = static_cast<float>(lv.cy);
+    const float umax = static_cast<float>(lv.width - 1), vmax = static_cast<float>(lv.height - 1);
+    const float af = static_cast<float>(a), bf = static_cast<float>(b), hk = static_cast<float>(huber);
+    const float mean_i0 = p.mean_i0;
+    float h[36] = {0};  // upper triangle of the 8×8 in float blocks, flushed to double per chunk
+    double hd[36] = {0}, gd[8] = {0};
+    float gf[8] = {0};
+    Evaluation ev;
+    double sq = 0.0;
+    double s0 = 0.0, s00 = 0.0, s1 = 0.0, s11 = 0.0;
+    abs_residuals->clear();
+    const size_t n = p.size();
+    int in_chunk = 0;
+    const int nvar = gain_terms ? 8 : 6;
+    auto flush = [&] {
+      for (int k = 0; k < 36; ++k) {
+        hd[k] += h[k];
+        h[k] = 0;
+      }
+      for (int k = 0; k < 8; ++k) {
+        gd[k] += gf[k];
+        gf[k] = 0;
+      }
+      in_chunk = 0;
+    };
+    for (size_t i = 0; i < n; ++i) {
+      const float X = R(0, 0) * p.x[i] + R(0, 1) * p.y[i] + R(0, 2) * p.z[i] + t.x();
+      const float Y = R(1, 0) * p.x[i] + R(1, 1) * p.y[i] + R(1, 2) * p.z[i] + t.y();
+      const float Z = R(2, 0) * p.x[i] + R(2, 1) * p.y[i] + R(2, 2) * p.z[i] + t.z();
+      if (!(Z > 1e-4f)) continue;
+      const float iz = 1.0f / Z;
+      const float u = fx * X * iz + cx, v = fy * Y * iz + cy;
+      if (!(u >= 0.0f && u < umax && v >= 0.0f && v < vmax)) continue;
+      float s[3];
+      Sample(lv, u, v, s);
+      const float e = p.i0[i] - (af * s[0] + bf);
+      s0 += p.i0[i];
+      s00 += static_cast<double>(p.i0[i]) * p.i0[i];
+      s1 += s[0];
+      s11 += static_cast<double>(s[0]) * s[0];
+      const float ae = std::fabs(e);
+      abs_residuals->push_back(ae);
+      ++ev.visible;
+      sq += static_cast<double>(e) * e;
+      const float w = (hk > 0.0f && ae > hk) ? hk / ae : 1.0f;
+      if (H == nullptr) continue;
+      float J[8];
+      MotionObservationRow(fx, fy, X, Y, Z, 0.5f * (p.gx[i] + af * s[1]), 0.5f * (p.gy[i] + af * s[2]), J);
+      // Gain about the reference mean, so gain and offset are nearly orthogonal.
+      J[6] = s[0] - mean_i0;
+      J[7] = 1.0f;
+      int k = 0;
+      for (int r = 0; r < nvar; ++r) {
+        const float wr = w * J[r];
+        for (int c = r; c < nvar; ++c) h[k++] += wr * J[c];
+        gf[r] += wr * e;
+      }
+      if (++in_chunk == 256) flush();
+    }
+    flush();
+    if (H != nullptr) {
+      H->setZero();
+      g->setZero();
+      int k = 0;
+      for (int r = 0; r < nvar; ++r) {
+        for (int c = r; c < nvar; ++c) (*H)(r, c) = (*H)(c, r) = hd[k++];
+        (*g)(r) = gd[r];
+      }
+    }
+    if (ev.visible > 0) {
+      ev.rms = std::sqrt(sq / ev.visible);
+      auto mid = abs_residuals->begin() + static_cast<long>(abs_residuals->size() / 2);
+      std::nth_element(abs_residuals->begin(), mid, abs_residuals->end());
+      ev.sigma = 1.4826 * *mid;
+      // Gain and offset that match the first two moments of the sampled
+      // intensities to the stored ones (photometric normalisation).
+      const double m0 = s0 / ev.visible, m1 = s1 / ev.visible;
+      const double v0 = std::max(s00 / ev.visible - m0 * m0, 0.0), v1 = std::max(s11 / ev.visible - m1 * m1, 0.0);
+      ev.moment_gain = v1 > 1e-6 ? std::sqrt(v0 / v1) : 1.0;
+      ev.moment_offset = m0 - ev.moment_gain * m1;
+    }
+    return ev;
+  }
+
+  // Largest image displacement [level-0 px] of a model vertex between two poses.
+  double VertexShift(const Rigid3d& a, const Rigid3d& b) const {
+    double m = 0.0;
+    for (const Eigen::Vector3d& v : seed.vertices) {
+      const Eigen::Vector3d pa = a * v, pb = b * v;
+      if (pa.z() <= 1e-6 || pb.z() <= 1e-6) return std::numeric_limits<double>::infinity();
+      m = std::max(m, (camera.ProjectUnchecked(pa) - camera.ProjectUnchecked(pb)).norm());
+    }
+    return m;
+  }
+
+  // Coarse-to-fine Gauss-Newton from the initial pose; updates cur_from_ref, gain, offset.
+  void Estimate(const std::vector<Level>& levels, Rigid3d* T, double* a, double* b, MonoVoStep* step) const {
+    const int top = static_cast<int>(std::min(points.size(), levels.size())) - 1;
+    std::vector<float> abs_res;
+    double sigma = std::numeric_limits<double>::infinity();
+    step->level_iterations.clear();
+    Evaluation last;
+    for (int l = top; l >= 0; --l) {
+      const Level& lv = levels[static_cast<size_t>(l)];
+      const Points& p = points[static_cast<size_t>(l)];
+      // Gauss-Newton with Levenberg-Marquardt damping: a step that raises
+      // the cost is undone and retried with more damping.
+      int it = 0;
+      double prev_cost = std::numeric_limits<double>::infinity();
+      double level_huber = -1.0;  // fixed per level, so costs compare
+      double lambda = 0.0;
+      Rigid3d prev_T = *T;
+      double prev_a = *a, prev_b = *b;
+      Eigen::Matrix<double, 8, 8> H_prev = Eigen::Matrix<double, 8, 8>::Zero();
+      Eigen::Matrix<double, 8, 1> g_prev = Eigen::Matrix<double, 8, 1>::Zero();
+      // Gain and offset by photometric normalisation on the coarse levels
+      // (the least-squares gain is meaningless while the images are still
+      // misaligned), jointly with the motion at full resolution.
+      const bool joint_gain = options.estimate_gain && l == 0;
+      const bool moment_gain = options.estimate_gain && !joint_gain;
+      const int nvar = joint_gain ? 8 : 6;
+      for (; it < options.max_iterations; ++it) {
+        Eigen::Matrix<double, 8, 8> H;
+        Eigen::Matrix<double, 8, 1> g;
+        const double weight_huber =
+            level_huber >= 0 ? level_huber
+                             : (options.huber_k > 0 && std::isfinite(sigma) ? options.huber_k * std::max(sigma, 0.5) : 0.0);
+        const Evaluation ev = Accumulate(lv, p, *T, *a, *b, weight_huber, joint_gain, &H, &g, &abs_res);
+        // The level's Huber threshold is fixed by its first evaluation.
+        if (level_huber < 0 && ev.visible >= 10) {
+          level_huber = options.huber_k > 0 ? options.huber_k * std::max(ev.sigma, 0.5) : 0.0;
+        }
+        const double cost = ev.visible >= 10 ? RobustCost(abs_res, level_huber) : std::numeric_limits<double>::infinity();
+        if (cost > prev_cost * (1.0 + 1e-9) || !std::isfinite(cost)) {
+          if (!std::isfinite(prev_cost)) break;  // nothing visible from the start
+          // Undo, and retry from the last good estimate with more damping.
+          *T = prev_T;
+          *a = prev_a;
+          *b = prev_b;
+          lambda = lambda > 0 ? lambda * 10.0 : 1e-3;
+          if (lambda > 1e3) break;
+          H = H_prev;
+          g = g_prev;
+        } else {
+          last = ev;
+          sigma = ev.sigma;
+          prev_cost = cost;
+          prev_T = *T;
+          prev_a = *a;
+          prev_b = *b;
+          H_prev = H;
+          g_prev = g;
+          lambda = lambda > 1e-5 ? lambda / 10.0 : 0.0;
+        }
+        Eigen::MatrixXd A = H.topLeftCorner(nvar, nvar);
+        A.diagonal() *= 1.0 + lambda;
+        Eigen::VectorXd delta = A.ldlt().solve(g.head(nvar));
+        if (!delta.allFinite()) break;
+        // A gain step beyond 20 % is a bad linearisation, not an illumination change.
+        if (nvar == 8 && std::abs(delta(6)) > 0.2) delta *= 0.2 / std::abs(delta(6));
+        if (moment_gain && ev.visible >= 10) {
+          *a = ev.moment_gain;
+          *b = ev.moment_offset;
+        }
+        const Rigid3d next = ExpSE3(delta.head<6>()) * *T;
+        const double shift = VertexShift(*T, next);
+        *T = next;
+        if (joint_gain) {
+          // a·I₁ + b = a·(I₁ − m) + (b + a·m): the step is in (a, b + a·m).
+          *a += delta(6);
+          *b += delta(7) - p.mean_i0 * delta(6);
+        }
+        if (shift < options.convergence_px * lv.scale) {
+          ++it;
+          break;
+        }
+      }
+      step->level_iterations.push_back(it);
+      step->iterations += it;
+    }
+    step->residual_rms_dn = last.rms;
+    // Visibility at full resolution at the final pose.
+    const Evaluation fin = Accumulate(levels[0], points[0], *T, *a, *b, 0.0, false, nullptr, nullptr, &abs_res);
+    step->visible = fin.visible;
+    step->residual_rms_dn = fin.rms;
+  }
+};
+
+MonoVisualOdometry::MonoVisualOdometry(const PinholeCamera& camera, const GroundPatch& seed_patch,
+                                       const MonoVoOptions& options)
+    : state_(std::make_unique<State>(camera, seed_patch, options)) {
+  options.Check();
+  if (camera.HasDistortion()) {
+    throw Error("mono camera", "distortion", "undistorted images and a camera without distortion");
+  }
+}
+
+MonoVisualOdometry::~MonoVisualOdometry() = default;
+
+int64_t MonoVisualOdometry::reference_id() const { return state_->has_reference ? state_->reference_id : -1; }
+
+const GroundPatch& MonoVisualOdometry::patch() const { return state_->Patch(); }
+
+MonoVoStep MonoVisualOdometry::Process(int64_t id, const cv::Mat& image, const std::optional<Rigid3d>& prior) {
+  const auto t0 = Clock::now();
+  State& s = *state_;
+  MonoVoStep step;
+  step.reference_id = reference_id();
+  auto done = [&] {
+    step.ms_total = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+    return step;
+  };
+  if (image.empty() || image.type() != CV_8UC1) {
+    step.reason = "unreadable frame";
+    ++s.frames_since_good;
+    return done();
+  }
+  if (image.cols != s.camera.width() || image.rows != s.camera.height()) {
+    throw Error("mono frame", std::to_string(id),
+                fmt::format("{}x{} pixels as calibrated, got {}x{}", s.camera.width(), s.camera.height(), image.cols,
+                            image.rows));
+  }
+  if (ImageStddev(image) < s.options.min_image_stddev) {
+    step.reason = "black or featureless frame";
+    ++s.frames_since_good;
+    return done();
+  }
+  const std::vector<Level> levels = BuildLevels(image, s.camera, s.options.pyramid_levels, s.options.blur_sigma_px);
+  if (!s.has_reference) {
+    std::string why;
+    if (s.Seed(levels, id, &why)) {
+      step.first = true;
+      step.reseeded = true;
+      step.points = static_cast<int>(s.points[0].size());
+      s.frames_since_good = 1;
+    } else {
+      step.reason = why;
+    }
+    return done();
+  }
+  step.points = static_cast<int>(s.points[0].size());
+
+  // Initial estimate: the prior, else the last motion extrapolated over the gap.
+  Rigid3d T = s.cur_from_ref;
+  if (prior) {
+    T = prior->Inverse();
+  } else if (s.velocity) {
+    for (int k = 0; k < s.frames_since_good; ++k) T = *s.velocity * T;
+  }
+  double a = s.gain, b = s.offset;
+  s.Estimate(levels, &T, &a, &b, &step);
+  step.gain = a;
+  step.offset_dn = b;
+
+  const bool enough_visible = step.visible >= s.options.min_visible_fraction * step.points && step.visible >= s.options.min_points / 2;
+  if (!enough_visible) {
+    step.reason = fmt::format("the surface model left the view: {} of {} observation points visible", step.visible, step.points);
+  } else if (!(step.residual_rms_dn <= s.options.max_residual_dn) || !std::isfinite(a) || !(a > 0.2 && a < 5.0)) {
+    step.reason = fmt::format("no convergence: residual RMS {:.1f} DN (> {}), gain {:.2f}", step.residual_rms_dn,
+                              s.options.max_residual_dn, a);
+  } else {
+    step.ok = true;
+  }
+
+  if (step.ok) {
+    const Rigid3d prev = s.cur_from_ref;
+    // Constant-velocity model over one frame: cur_from_prev averaged over the gap.
+    Rigid3d v = T * prev.Inverse();
+    if (s.frames_since_good > 1) v = ExpSE3(LogSE3(v) / s.frames_since_good);
+    s.velocity = v;
+    s.frames_since_good = 1;
+    s.cur_from_ref = T;
+    s.gain = a;
+    s.offset = b;
+    step.motion = T.Inverse();
+    if (!s.VerticesInView(T)) {
+      std::string why;
+      if (s.Seed(levels, id, &why)) step.reseeded = true;
+    }
+  } else {
+    ++s.frames_since_good;
+    // The frame's pose comes from the caller's fallback; measure the next
+    // frames against it when it can carry a model.
+    std::string why;
+    if (s.Seed(levels, id, &why)) {
+      step.reseeded = true;
+      s.frames_since_good = 1;
+    }
+  }
+  return done();
+}
+
+}  // namespace traverse

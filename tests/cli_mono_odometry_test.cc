@@ -1,0 +1,140 @@
+// `traverse odometry --method mono` end to end: the side-looking camera over
+// the simulated flat ground on a short arc (45°, 2.5 m radius), with and
+// without ±30 % illumination changes between frames, against the ground
+// truth; a textureless frame as a flagged fallback; bad calibration -> one
+// line, exit 2.
+#include <gtest/gtest.h>
+
+#include <stdexcept>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "cli_support.h"
+#include "test_support.h"
+#include "traverse/io/dataset.h"
+#include "traverse/io/trajectory_io.h"
+#include "traverse/util/text.h"
+
+namespace traverse {
+namespace {
+
+using testing::RunCli;
+using testing::WriteText;
+namespace fs = std::filesystem;
+
+nlohmann::json ReadJson(const fs::path& p) { return nlohmann::json::parse(ReadFileBytes(p)); }
+
+// Two simulated 45° arcs at 4 cm per frame (53 frames, 1.96 m), steady and
+// with ±30 % illumination change, shared by this file's test processes.
+class CliMonoOdometry : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new testing::TempDir();
+    sims_ = new fs::path(testing::SharedFixture("cli-sim-flat-arc", TRAVERSE_CLI, [](const fs::path& d) {
+      for (const auto& [name, change] : {std::pair{"steady", "0"}, std::pair{"clouds", "0.3"}}) {
+        const auto r = RunCli({"simulate", "--scenario", "flat-arc", "--arc-deg", "45", "--speed", "0.04",
+                               "--fps", "1", "--illumination-change", change, "--out", (d / name).string(),
+                               "--threads", "2", "--log-level", "warn"});
+        if (r.exit_code != 0) throw std::runtime_error("traverse simulate failed: " + r.err);
+      }
+    }));
+  }
+  static void TearDownTestSuite() {
+    delete sims_;
+    delete dir_;
+  }
+  static fs::path Sim(const std::string& name) { return *sims_ / name; }
+  static fs::path Copy(const std::string& from, const std::string& name) {
+    const fs::path to = dir_->path() / name;
+    fs::remove_all(to);
+    fs::copy(Sim(from), to, fs::copy_options::recursive);
+    return to;
+  }
+  static testing::TempDir* dir_;
+  static fs::path* sims_;
+};
+testing::TempDir* CliMonoOdometry::dir_ = nullptr;
+fs::path* CliMonoOdometry::sims_ = nullptr;
+
+TEST_F(CliMonoOdometry, ShortArcWithinTheGoalAlsoUnderIlluminationChange) {
+  for (const std::string name : {"steady", "clouds"}) {
+    SCOPED_TRACE(name);
+    const fs::path ws = dir_->path() / ("ws-" + name);
+    const auto r = RunCli({"odometry", Sim(name).string(), "--method", "mono", "--out", ws.string(), "--quiet"});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const nlohmann::json j = ReadJson(ws / "odometry.json");
+    const nlohmann::json& s = j["summary"];
+    EXPECT_EQ(s["method"], "mono");
+    EXPECT_EQ(s["frames"], 53);
+    EXPECT_EQ(s["failed_steps"], 0);
+    // The flat-ground goal is 0.5 % of distance; the test bound 0.9 %.
+    EXPECT_NEAR(s["distance_m"].get<double>(), 1.96, 0.03);
+    EXPECT_LT(s["final_error_pct"].get<double>(), 0.9);
+    // The model leaves the view every ~7 frames at 4 cm per frame.
+    EXPECT_GE(s["reseeds"].get<int>(), 5);
+    EXPECT_GT(s["mean_points"].get<double>(), 10000.0);
+    for (size_t k = 1; k < j["frames"].size(); ++k) {
+      const nlohmann::json& v = j["frames"][k]["vo"];
+      EXPECT_TRUE(v["ok"].get<bool>()) << k;
+      EXPECT_GT(v["iterations"].get<int>(), 0) << k;
+      EXPECT_GT(v["points"].get<int>(), 1000) << k;
+      EXPECT_LT(v["residual_rms_dn"].get<double>(), 20.0) << k;
+      EXPECT_GE(v["ms"].get<double>(), 0.0) << k;
+    }
+    // The illumination change is real in the clouds run, and absorbed.
+    if (name == "clouds") {
+      double lo = 10, hi = 0;
+      for (size_t k = 1; k < j["frames"].size(); ++k) {
+        const double g = j["frames"][k]["vo"]["gain"].get<double>();
+        lo = std::min(lo, g);
+        hi = std::max(hi, g);
+      }
+      EXPECT_GT(hi - lo, 0.1);
+    }
+    const Trajectory est = ReadTumTrajectory(ws / "trajectory.tum");
+    EXPECT_EQ(est.size(), 53u);
+  }
+}
+
+TEST_F(CliMonoOdometry, ATexturelessFrameIsAFlaggedFallback) {
+  const fs::path d = Copy("steady", "textureless");
+  const Dataset ds = ReadDataset(d);
+  const cv::Mat like = cv::imread(ds.ImagePath(ds.frames[20].left).string(), cv::IMREAD_UNCHANGED);
+  // A smooth ramp: grey levels spread, but no gradient above the threshold.
+  cv::Mat ramp(like.size(), CV_8UC1);
+  for (int v = 0; v < ramp.rows; ++v) {
+    for (int u = 0; u < ramp.cols; ++u) ramp.at<uint8_t>(v, u) = static_cast<uint8_t>(60 + u / 8 + v / 8);
+  }
+  ASSERT_TRUE(cv::imwrite(ds.ImagePath(ds.frames[20].left).string(), ramp));
+  const fs::path ws = dir_->path() / "ws-textureless";
+  const auto r = RunCli({"odometry", d.string(), "--method", "mono", "--out", ws.string(), "--quiet"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = ReadJson(ws / "odometry.json");
+  EXPECT_EQ(j["summary"]["failed_steps"], 1);
+  EXPECT_EQ(j["frames"][20]["fallback"], "deadreckoning");
+  EXPECT_FALSE(j["frames"][20]["reason"].get<std::string>().empty());
+  EXPECT_TRUE(j["frames"][21]["vo"]["ok"].get<bool>());
+  EXPECT_LT(j["summary"]["final_error_pct"].get<double>(), 2.0);
+}
+
+TEST_F(CliMonoOdometry, APlaneBehindTheCameraIsOneLineAndExitTwo) {
+  const fs::path d = Copy("steady", "below-ground");
+  nlohmann::json m = ReadJson(d / "dataset.json");
+  m["cameras"][0]["rover_from_camera"]["translation"][2] = -0.5;
+  WriteText(d / "dataset.json", m.dump(2));
+  const auto r = RunCli({"odometry", d.string(), "--method", "mono", "--out", (dir_->path() / "ws-bad").string(), "--quiet"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_EQ(testing::CountLines(r.err), 1) << r.err;
+  EXPECT_NE(r.err.find("rover_from_camera"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("not in front of the camera"), std::string::npos) << r.err;
+  // A model that does not fit the view.
+  const auto big = RunCli({"odometry", Sim("steady").string(), "--method", "mono", "--patch-width", "4", "--out",
+                           (dir_->path() / "ws-bad2").string(), "--quiet"});
+  EXPECT_EQ(big.exit_code, 2);
+  EXPECT_EQ(testing::CountLines(big.err), 1) << big.err;
+  EXPECT_NE(big.err.find("--patch-width"), std::string::npos) << big.err;
+}
+
+}  // namespace
+}  // namespace traverse
