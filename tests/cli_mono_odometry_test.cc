@@ -25,7 +25,7 @@ namespace fs = std::filesystem;
 
 nlohmann::json ReadJson(const fs::path& p) { return nlohmann::json::parse(ReadFileBytes(p)); }
 
-// Two simulated 45° arcs at 4 cm per frame (53 frames, 1.96 m), steady and
+// Two simulated 45° arcs at 8 cm per frame (33 frames, 1.96 m), steady and
 // with ±30 % illumination change, shared by this file's test processes.
 class CliMonoOdometry : public ::testing::Test {
  protected:
@@ -33,7 +33,7 @@ class CliMonoOdometry : public ::testing::Test {
     dir_ = new testing::TempDir();
     sims_ = new fs::path(testing::SharedFixture("cli-sim-flat-arc", TRAVERSE_CLI, [](const fs::path& d) {
       for (const auto& [name, change] : {std::pair{"steady", "0"}, std::pair{"clouds", "0.3"}}) {
-        const auto r = RunCli({"simulate", "--scenario", "flat-arc", "--arc-deg", "45", "--speed", "0.04",
+        const auto r = RunCli({"simulate", "--scenario", "flat-arc", "--arc-deg", "45", "--speed", "0.08",
                                "--fps", "1", "--illumination-change", change, "--out", (d / name).string(),
                                "--threads", "2", "--log-level", "warn"});
         if (r.exit_code != 0) throw std::runtime_error("traverse simulate failed: " + r.err);
@@ -66,12 +66,12 @@ TEST_F(CliMonoOdometry, ShortArcWithinTheGoalAlsoUnderIlluminationChange) {
     const nlohmann::json j = ReadJson(ws / "odometry.json");
     const nlohmann::json& s = j["summary"];
     EXPECT_EQ(s["method"], "mono");
-    EXPECT_EQ(s["frames"], 53);
+    EXPECT_EQ(s["frames"], 33);
     EXPECT_EQ(s["failed_steps"], 0);
     // The flat-ground goal is 0.5 % of distance; the test bound 0.9 %.
     EXPECT_NEAR(s["distance_m"].get<double>(), 1.96, 0.03);
     EXPECT_LT(s["final_error_pct"].get<double>(), 0.9);
-    // The model leaves the view every ~7 frames at 4 cm per frame.
+    // The model leaves the view every ~4 frames at 8 cm per frame.
     EXPECT_GE(s["reseeds"].get<int>(), 5);
     EXPECT_GT(s["mean_points"].get<double>(), 10000.0);
     for (size_t k = 1; k < j["frames"].size(); ++k) {
@@ -93,28 +93,28 @@ TEST_F(CliMonoOdometry, ShortArcWithinTheGoalAlsoUnderIlluminationChange) {
       EXPECT_GT(hi - lo, 0.1);
     }
     const Trajectory est = ReadTumTrajectory(ws / "trajectory.tum");
-    EXPECT_EQ(est.size(), 53u);
+    EXPECT_EQ(est.size(), 33u);
   }
 }
 
 TEST_F(CliMonoOdometry, ATexturelessFrameIsAFlaggedFallback) {
   const fs::path d = Copy("steady", "textureless");
   const Dataset ds = ReadDataset(d);
-  const cv::Mat like = cv::imread(ds.ImagePath(ds.frames[20].left).string(), cv::IMREAD_UNCHANGED);
+  const cv::Mat like = cv::imread(ds.ImagePath(ds.frames[15].left).string(), cv::IMREAD_UNCHANGED);
   // A smooth ramp: grey levels spread, but no gradient above the threshold.
   cv::Mat ramp(like.size(), CV_8UC1);
   for (int v = 0; v < ramp.rows; ++v) {
     for (int u = 0; u < ramp.cols; ++u) ramp.at<uint8_t>(v, u) = static_cast<uint8_t>(60 + u / 8 + v / 8);
   }
-  ASSERT_TRUE(cv::imwrite(ds.ImagePath(ds.frames[20].left).string(), ramp));
+  ASSERT_TRUE(cv::imwrite(ds.ImagePath(ds.frames[15].left).string(), ramp));
   const fs::path ws = dir_->path() / "ws-textureless";
   const auto r = RunCli({"odometry", d.string(), "--method", "mono", "--out", ws.string(), "--quiet"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json j = ReadJson(ws / "odometry.json");
   EXPECT_EQ(j["summary"]["failed_steps"], 1);
-  EXPECT_EQ(j["frames"][20]["fallback"], "deadreckoning");
-  EXPECT_FALSE(j["frames"][20]["reason"].get<std::string>().empty());
-  EXPECT_TRUE(j["frames"][21]["vo"]["ok"].get<bool>());
+  EXPECT_EQ(j["frames"][15]["fallback"], "deadreckoning");
+  EXPECT_FALSE(j["frames"][15]["reason"].get<std::string>().empty());
+  EXPECT_TRUE(j["frames"][16]["vo"]["ok"].get<bool>());
   EXPECT_LT(j["summary"]["final_error_pct"].get<double>(), 2.0);
 }
 

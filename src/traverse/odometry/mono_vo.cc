@@ -12,6 +12,7 @@
 
 #include "traverse/geometry/se3.h"
 #include "traverse/image/pyramid.h"
+#include "traverse/util/check.h"
 #include "traverse/util/error.h"
 #include "traverse/util/options.h"
 
@@ -29,7 +30,9 @@ struct Level {
   std::vector<float> igg;                 // 3 floats per pixel, row-major
 };
 
-std::vector<Level> BuildLevels(const cv::Mat& grey, const PinholeCamera& camera, int num_levels, double blur_sigma) {
+// Fills `levels` (reusing its buffers from frame to frame).
+void BuildLevels(const cv::Mat& grey, const PinholeCamera& camera, int num_levels, double blur_sigma,
+                 std::vector<Level>* out) {
   cv::Mat f;
   grey.convertTo(f, CV_32F);
   if (blur_sigma > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), blur_sigma, blur_sigma, cv::BORDER_REFLECT_101);
@@ -37,7 +40,8 @@ std::vector<Level> BuildLevels(const cv::Mat& grey, const PinholeCamera& camera,
   po.num_levels = num_levels;
   po.min_size = 16;
   const ImagePyramid pyramid(f, po);
-  std::vector<Level> levels(static_cast<size_t>(pyramid.num_levels()));
+  std::vector<Level>& levels = *out;
+  levels.resize(static_cast<size_t>(pyramid.num_levels()));
   for (int l = 0; l < pyramid.num_levels(); ++l) {
     const cv::Mat& img = pyramid.level(l);
     Level& lv = levels[static_cast<size_t>(l)];
@@ -49,7 +53,7 @@ std::vector<Level> BuildLevels(const cv::Mat& grey, const PinholeCamera& camera,
     lv.fy = camera.fy() / sy;
     lv.cx = (camera.cx() + 0.5) / sx - 0.5;
     lv.cy = (camera.cy() + 0.5) / sy - 0.5;
-    lv.igg.assign(static_cast<size_t>(img.cols) * img.rows * 3, 0.0f);
+    lv.igg.resize(static_cast<size_t>(img.cols) * img.rows * 3);  // every element is written below
     const int w = img.cols, h = img.rows;
     for (int v = 0; v < h; ++v) {
       const float* row = img.ptr<float>(v);
@@ -66,7 +70,6 @@ std::vector<Level> BuildLevels(const cv::Mat& grey, const PinholeCamera& camera,
       }
     }
   }
-  return levels;
 }
 
 // Bilinear lookup of (I, gx, gy); requires 0 <= u < width - 1, 0 <= v < height - 1.
@@ -272,6 +275,9 @@ void MonoVoOptions::Bind(OptionsBinder& b) {
   b.Add("mono-convergence", &convergence_px, "mono: converged when a step moves the model by less than this [px]");
   b.Add("mono-huber", &huber_k, "mono: Huber threshold in robust sigmas (0: plain least squares)");
   b.Add("mono-gain", &estimate_gain, "mono: estimate a global gain and offset (illumination change)");
+  b.Add("mono-search", &search_range,
+        "mono: without a prior, search the start along the direction of travel up to this fraction of the "
+        "model's distance (0: off)");
   b.Add("mono-max-residual", &max_residual_dn, "mono: a step with a larger final residual RMS failed [DN]");
 }
 
@@ -294,6 +300,9 @@ void MonoVoOptions::Check() const {
     throw Error("--mono-convergence", "", fmt::format("a positive tolerance [px], got {}", convergence_px));
   }
   if (!(huber_k >= 0.0)) throw Error("--mono-huber", "", fmt::format("a threshold >= 0, got {}", huber_k));
+  if (!(search_range >= 0.0 && search_range <= 1.0)) {
+    throw Error("--mono-search", "", fmt::format("a fraction of 0 to 1, got {}", search_range));
+  }
   if (!(max_residual_dn > 0.0)) {
     throw Error("--mono-max-residual", "", fmt::format("a positive residual [DN], got {}", max_residual_dn));
   }
@@ -318,6 +327,7 @@ nlohmann::json MonoVoStep::ToJson() const {
   if (!ok && !first) j["reason"] = reason;
   if (reference_id >= 0) j["reference"] = reference_id;
   if (reseeded) j["reseeded"] = true;
+  if (searched) j["searched_start"] = true;
   return j;
 }
 
@@ -336,6 +346,8 @@ struct MonoVisualOdometry::State {
   std::optional<Rigid3d> velocity;  // cur_from_prev of the last successful step
   int frames_since_good = 1;   // frames since the last successful estimate (for the extrapolation)
   double gain = 1.0, offset = 0.0;
+  std::optional<Eigen::Vector3d> travel_direction;  // unit, camera frame
+  std::vector<Level> levels;  // the current frame's pyramid (buffers reused)
 
   State(const PinholeCamera& c, const GroundPatch& s, const MonoVoOptions& o) : camera(c), seed(s), options(o) {}
 
@@ -538,6 +550,34 @@ struct MonoVisualOdometry::State {
     return ev;
   }
 
+  // The start among `around` and translations along `direction` (camera
+  // frame) of up to ±search_range × the model's distance, by the robust
+  // cost on the coarsest level after photometric normalisation.
+  Rigid3d SearchStart(const std::vector<Level>& levels, const Rigid3d& around, const Eigen::Vector3d& direction) const {
+    const int top = static_cast<int>(std::min(points.size(), levels.size())) - 1;
+    const Level& lv = levels[static_cast<size_t>(top)];
+    const Points& p = points[static_cast<size_t>(top)];
+    const Eigen::Vector3d centre = 0.25 * (seed.vertices[0] + seed.vertices[1] + seed.vertices[2] + seed.vertices[3]);
+    const double range = options.search_range * centre.norm();
+    std::vector<float> abs_res;
+    Rigid3d best = around;
+    double best_cost = std::numeric_limits<double>::infinity();
+    const int n = 8;
+    for (int i = -n; i <= n + 1; ++i) {
+      Rigid3d T = around;
+      if (i <= n) T.translation = around.translation + (range * i / n) * direction;
+      const Evaluation ev = Accumulate(lv, p, T, 1.0, 0.0, 0.0, false, nullptr, nullptr, &abs_res);
+      if (ev.visible < static_cast<int>(options.min_visible_fraction * p.size()) || ev.visible < 10) continue;
+      const Evaluation norm = Accumulate(lv, p, T, ev.moment_gain, ev.moment_offset, 0.0, false, nullptr, nullptr, &abs_res);
+      const double cost = RobustCost(abs_res, options.huber_k > 0 ? options.huber_k * std::max(norm.sigma, 0.5) : 0.0);
+      if (cost < best_cost) {
+        best_cost = cost;
+        best = T;
+      }
+    }
+    return best;
+  }
+
   // Largest image displacement [level-0 px] of a model vertex between two poses.
   double VertexShift(const Rigid3d& a, const Rigid3d& b) const {
     double m = 0.0;
@@ -653,6 +693,11 @@ MonoVisualOdometry::MonoVisualOdometry(const PinholeCamera& camera, const Ground
 
 MonoVisualOdometry::~MonoVisualOdometry() = default;
 
+void MonoVisualOdometry::set_rover_from_camera(const Rigid3d& rover_from_camera) {
+  State& s = *state_;
+  s.travel_direction = rover_from_camera.rotation.conjugate() * Eigen::Vector3d::UnitX();
+}
+
 int64_t MonoVisualOdometry::reference_id() const { return state_->has_reference ? state_->reference_id : -1; }
 
 const GroundPatch& MonoVisualOdometry::patch() const { return state_->Patch(); }
@@ -681,7 +726,8 @@ MonoVoStep MonoVisualOdometry::Process(int64_t id, const cv::Mat& image, const s
     ++s.frames_since_good;
     return done();
   }
-  const std::vector<Level> levels = BuildLevels(image, s.camera, s.options.pyramid_levels, s.options.blur_sigma_px);
+  BuildLevels(image, s.camera, s.options.pyramid_levels, s.options.blur_sigma_px, &s.levels);
+  const std::vector<Level>& levels = s.levels;
   if (!s.has_reference) {
     std::string why;
     if (s.Seed(levels, id, &why)) {
@@ -704,6 +750,13 @@ MonoVoStep MonoVisualOdometry::Process(int64_t id, const cv::Mat& image, const s
     for (int k = 0; k < s.frames_since_good; ++k) T = *s.velocity * T;
   }
   double a = s.gain, b = s.offset;
+  // Without a prior or a motion history (the first step, or after a
+  // failure), start from the best of several translations along the
+  // direction of travel, compared on the coarsest level.
+  if (!prior && (!s.velocity || s.frames_since_good > 1) && s.travel_direction && s.options.search_range > 0) {
+    T = s.SearchStart(levels, T, *s.travel_direction);
+    step.searched = true;
+  }
   s.Estimate(levels, &T, &a, &b, &step);
   step.gain = a;
   step.offset_dn = b;

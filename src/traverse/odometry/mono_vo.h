@@ -125,6 +125,11 @@ struct MonoVoOptions {
   // least squares.
   double huber_k = 1.5;
   bool estimate_gain = true;  // joint global gain and offset
+  // Without a prior or a motion history (the first step, or after a
+  // failure) the estimate starts from the best of translations along the
+  // direction of travel (set_rover_from_camera) of up to this fraction of the
+  // model's distance, compared on the coarsest level; 0: start at rest.
+  double search_range = 0.2;
   // A frame whose final residual RMS exceeds this [DN], or where fewer
   // than min_visible_fraction of the points project into the image, failed.
   double max_residual_dn = 20.0;
@@ -142,6 +147,7 @@ struct MonoVoStep {
   std::string reason;          // why not, when !ok and !first
   int64_t reference_id = -1;   // the frame `motion` is relative to
   bool reseeded = false;       // this frame is the new reference
+  bool searched = false;       // the start was searched along the direction of travel
   Rigid3d motion;              // ref_from_cur of the camera, when ok
   int points = 0;              // observation points used at full resolution
   int visible = 0;             // of those, projected into the current image
@@ -185,6 +191,10 @@ class MonoVisualOdometry {
   // given, initialises the estimate; else the last frame's motion is
   // extrapolated (constant velocity).
   MonoVoStep Process(int64_t id, const cv::Mat& image, const std::optional<Rigid3d>& prior = std::nullopt);
+
+  // The camera's mounting: the rover's x axis is the direction of travel
+  // for the start search (MonoVoOptions::search_range).
+  void set_rover_from_camera(const Rigid3d& rover_from_camera);
 
   int64_t reference_id() const;
   // The model as it lies in the reference camera frame.

@@ -270,16 +270,38 @@ TEST_F(MonoRendered, CoarseToFineConvergesOverLargeMotions) {
   EXPECT_TRUE(!s1.ok || (truth.Inverse() * s1.motion).translation.norm() > 5e-3);
 }
 
+TEST_F(MonoRendered, StartSearchAlongTheTravelDirectionReachesLargerSteps) {
+  // 12 cm in one step (~80 px) without a prior: from rest the estimate
+  // does not reach it; searching the start along the rover's x axis does.
+  const Rigid3d truth = TrueMotion(rig, RoverAt(0.0), RoverAt(0.12));
+  const cv::Mat a = Render(RoverAt(0.0)), b = Render(RoverAt(0.12));
+  MonoVoOptions no_search;
+  no_search.search_range = 0.0;
+  MonoVisualOdometry rest(rig.camera, SeedPatch(rig), no_search);
+  rest.set_rover_from_camera(rig.rover_from_camera);
+  rest.Process(0, a);
+  const MonoVoStep s0 = rest.Process(1, b);
+  EXPECT_FALSE(s0.searched);
+  EXPECT_TRUE(!s0.ok || (truth.Inverse() * s0.motion).translation.norm() > 5e-3);
+  MonoVisualOdometry vo(rig.camera, SeedPatch(rig), MonoVoOptions{});
+  vo.set_rover_from_camera(rig.rover_from_camera);
+  vo.Process(0, a);
+  const MonoVoStep s1 = vo.Process(1, b);
+  EXPECT_TRUE(s1.searched);
+  ASSERT_TRUE(s1.ok) << s1.reason;
+  EXPECT_LT((truth.Inverse() * s1.motion).translation.norm(), 5e-4);
+}
+
 TEST_F(MonoRendered, ReseedsWhenTheModelLeavesTheView) {
-  // 30 frames 1.5 cm apart along a gentle arc: the model leaves the view
-  // after about 20 frames; the new reference continues the trajectory.
+  // 22 frames 2 cm apart along a gentle arc: the model leaves the view
+  // after about 14 frames; the new reference continues the trajectory.
   MonoVisualOdometry vo(rig.camera, SeedPatch(rig), MonoVoOptions{});
   Rigid3d world_from_cam0 = rig.rover_from_camera;
   std::vector<Rigid3d> world_from_cam{world_from_cam0};
   int reseeds = 0;
-  const int n = 30;
+  const int n = 22;
   auto pose = [](int k) {
-    const double r = 2.5, s = 0.015 * k;
+    const double r = 2.5, s = 0.02 * k;
     return RoverAt(r * std::sin(s / r), r * (1 - std::cos(s / r)), s / r);
   };
   vo.Process(0, Render(pose(0)));
@@ -295,8 +317,8 @@ TEST_F(MonoRendered, ReseedsWhenTheModelLeavesTheView) {
   EXPECT_GE(reseeds, 1);
   const Rigid3d truth = (pose(0) * rig.rover_from_camera).Inverse() * pose(n - 1) * rig.rover_from_camera;
   const Rigid3d est = world_from_cam0.Inverse() * world_from_cam.back();
-  // 0.435 m travelled: within 0.5 % of the distance.
-  EXPECT_LT((truth.translation - est.translation).norm(), 0.5e-2 * 0.015 * (n - 1));
+  // 0.42 m travelled: within 0.5 % of the distance.
+  EXPECT_LT((truth.translation - est.translation).norm(), 0.5e-2 * 0.02 * (n - 1));
   EXPECT_LT(RotationAngle((truth.Inverse() * est).rotation), 0.1 * kDeg);
 }
 

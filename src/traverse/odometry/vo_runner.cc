@@ -244,6 +244,7 @@ OdometryRun RunMono(const Dataset& ds, int n, const OdometryRunOptions& options,
   }
   const GroundPatch patch = MakeGroundPatch(plane, ideal, options.mono.patch);
   MonoVisualOdometry vo(ideal, patch, options.mono);
+  vo.set_rover_from_camera(rover_from_cam0);
   const bool use_dr = dr.has_value() && options.dead_reckoning_prior;
   spdlog::info("mono odometry on '{}': {} frames, camera '{}', plane {:.3f} m from the camera ({}), model {:.2f} x {:.2f} m",
                ds.name, n, camera.name, plane.distance, plane_source, options.mono.patch.width_m,
