@@ -7,6 +7,8 @@
 
 #include <stdexcept>
 
+#include <fmt/format.h>
+
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
@@ -14,6 +16,7 @@
 #include "test_support.h"
 #include "traverse/io/dataset.h"
 #include "traverse/io/trajectory_io.h"
+#include "traverse/sim/scenario.h"
 #include "traverse/util/text.h"
 
 namespace traverse {
@@ -57,7 +60,7 @@ class CliMonoOdometry : public ::testing::Test {
 testing::TempDir* CliMonoOdometry::dir_ = nullptr;
 fs::path* CliMonoOdometry::sims_ = nullptr;
 
-TEST_F(CliMonoOdometry, ShortArcWithinTheGoalAlsoUnderIlluminationChange) {
+TEST_F(CliMonoOdometry, ShortArcWithinTheGoalAlsoUnderIlluminationChangeAndFallbacks) {
   for (const std::string name : {"steady", "clouds"}) {
     SCOPED_TRACE(name);
     const fs::path ws = dir_->path() / ("ws-" + name);
@@ -95,45 +98,70 @@ TEST_F(CliMonoOdometry, ShortArcWithinTheGoalAlsoUnderIlluminationChange) {
     const Trajectory est = ReadTumTrajectory(ws / "trajectory.tum");
     EXPECT_EQ(est.size(), 33u);
   }
-}
-
-TEST_F(CliMonoOdometry, ATexturelessFrameIsAFlaggedFallback) {
-  const fs::path d = Copy("steady", "textureless");
-  const Dataset ds = ReadDataset(d);
-  const cv::Mat like = cv::imread(ds.ImagePath(ds.frames[15].left).string(), cv::IMREAD_UNCHANGED);
-  // A smooth ramp: grey levels spread, but no gradient above the threshold.
-  cv::Mat ramp(like.size(), CV_8UC1);
-  for (int v = 0; v < ramp.rows; ++v) {
-    for (int u = 0; u < ramp.cols; ++u) ramp.at<uint8_t>(v, u) = static_cast<uint8_t>(60 + u / 8 + v / 8);
+  // A textureless frame mid-sequence is a flagged fallback. (In the same
+  // test: only one test process waits for the simulation, so the other
+  // ctest job runs on meanwhile.)
+  {
+    const fs::path d = Copy("steady", "textureless");
+    const Dataset ds = ReadDataset(d);
+    const cv::Mat like = cv::imread(ds.ImagePath(ds.frames[15].left).string(), cv::IMREAD_UNCHANGED);
+    // A smooth ramp: grey levels spread, but no gradient above the threshold.
+    cv::Mat ramp(like.size(), CV_8UC1);
+    for (int v = 0; v < ramp.rows; ++v) {
+      for (int u = 0; u < ramp.cols; ++u) ramp.at<uint8_t>(v, u) = static_cast<uint8_t>(60 + u / 8 + v / 8);
+    }
+    ASSERT_TRUE(cv::imwrite(ds.ImagePath(ds.frames[15].left).string(), ramp));
+    const fs::path ws = dir_->path() / "ws-textureless";
+    const auto r = RunCli({"odometry", d.string(), "--method", "mono", "--out", ws.string(), "--quiet"});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const nlohmann::json j = ReadJson(ws / "odometry.json");
+    EXPECT_EQ(j["summary"]["failed_steps"], 1);
+    EXPECT_EQ(j["frames"][15]["fallback"], "deadreckoning");
+    EXPECT_FALSE(j["frames"][15]["reason"].get<std::string>().empty());
+    EXPECT_TRUE(j["frames"][16]["vo"]["ok"].get<bool>());
+    EXPECT_LT(j["summary"]["final_error_pct"].get<double>(), 2.0);
   }
-  ASSERT_TRUE(cv::imwrite(ds.ImagePath(ds.frames[15].left).string(), ramp));
-  const fs::path ws = dir_->path() / "ws-textureless";
-  const auto r = RunCli({"odometry", d.string(), "--method", "mono", "--out", ws.string(), "--quiet"});
-  ASSERT_EQ(r.exit_code, 0) << r.err;
-  const nlohmann::json j = ReadJson(ws / "odometry.json");
-  EXPECT_EQ(j["summary"]["failed_steps"], 1);
-  EXPECT_EQ(j["frames"][15]["fallback"], "deadreckoning");
-  EXPECT_FALSE(j["frames"][15]["reason"].get<std::string>().empty());
-  EXPECT_TRUE(j["frames"][16]["vo"]["ok"].get<bool>());
-  EXPECT_LT(j["summary"]["final_error_pct"].get<double>(), 2.0);
 }
 
-TEST_F(CliMonoOdometry, APlaneBehindTheCameraIsOneLineAndExitTwo) {
-  const fs::path d = Copy("steady", "below-ground");
-  nlohmann::json m = ReadJson(d / "dataset.json");
+// Bad calibration needs no simulation: a two-frame dataset written here.
+TEST(CliMonoOdometryBadInput, APlaneBehindTheCameraIsOneLineAndExitTwo) {
+  testing::TempDir dir;
+  const sim::CameraSpec side = sim::SideLookingCamera();
+  Dataset ds;
+  ds.name = "one-frame";
+  DatasetCamera cam;
+  cam.name = "side";
+  cam.intrinsics = side.intrinsics;
+  cam.rover_from_camera = side.rover_from_camera;
+  cam.rectified = true;
+  ds.cameras = {cam};
+  for (int k = 0; k < 2; ++k) ds.frames.push_back(Frame{k, 0.5 * k, fmt::format("side/{:06d}.png", k), ""});
+  const fs::path good = dir.path() / "good";
+  WriteDataset(ds, good);
+  fs::create_directories(good / "side");
+  cv::Mat img(480, 640, CV_8UC1);
+  cv::randu(img, 0, 255);
+  for (const Frame& f : ds.frames) ASSERT_TRUE(cv::imwrite((good / f.left).string(), img));
+  // The camera 0.5 m below the ground.
+  const fs::path below = dir.path() / "below";
+  fs::copy(good, below, fs::copy_options::recursive);
+  nlohmann::json m = ReadJson(below / "dataset.json");
   m["cameras"][0]["rover_from_camera"]["translation"][2] = -0.5;
-  WriteText(d / "dataset.json", m.dump(2));
-  const auto r = RunCli({"odometry", d.string(), "--method", "mono", "--out", (dir_->path() / "ws-bad").string(), "--quiet"});
+  WriteText(below / "dataset.json", m.dump(2));
+  const auto r = RunCli({"odometry", below.string(), "--method", "mono", "--out", (dir.path() / "ws1").string(), "--quiet"});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_EQ(testing::CountLines(r.err), 1) << r.err;
   EXPECT_NE(r.err.find("rover_from_camera"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("not in front of the camera"), std::string::npos) << r.err;
   // A model that does not fit the view.
-  const auto big = RunCli({"odometry", Sim("steady").string(), "--method", "mono", "--patch-width", "4", "--out",
-                           (dir_->path() / "ws-bad2").string(), "--quiet"});
+  const auto big = RunCli({"odometry", good.string(), "--method", "mono", "--patch-width", "4", "--out",
+                           (dir.path() / "ws2").string(), "--quiet"});
   EXPECT_EQ(big.exit_code, 2);
   EXPECT_EQ(testing::CountLines(big.err), 1) << big.err;
   EXPECT_NE(big.err.find("--patch-width"), std::string::npos) << big.err;
+  // The same dataset runs when the calibration is sound.
+  const auto ok = RunCli({"odometry", good.string(), "--method", "mono", "--out", (dir.path() / "ws3").string(), "--quiet"});
+  EXPECT_EQ(ok.exit_code, 0) << ok.err;
 }
 
 }  // namespace

@@ -243,7 +243,9 @@ OdometryRun RunMono(const Dataset& ds, int n, const OdometryRunOptions& options,
     plane_source = "flat ground";
   }
   const GroundPatch patch = MakeGroundPatch(plane, ideal, options.mono.patch);
-  MonoVisualOdometry vo(ideal, patch, options.mono);
+  MonoVoOptions mono = options.mono;
+  mono.min_image_stddev = options.stereo.min_image_stddev;  // the one --min-image-stddev
+  MonoVisualOdometry vo(ideal, patch, mono);
   vo.set_rover_from_camera(rover_from_cam0);
   const bool use_dr = dr.has_value() && options.dead_reckoning_prior;
   spdlog::info("mono odometry on '{}': {} frames, camera '{}', plane {:.3f} m from the camera ({}), model {:.2f} x {:.2f} m",
