@@ -237,7 +237,9 @@ GroundPatch MakeGroundPatch(const CameraPlane& plane, const PinholeCamera& camer
     }
     centre = (plane.distance / n.z()) * axis;
   }
-  const Eigen::Vector3d across = n.cross(forward).normalized() * (n.cross(forward).dot(Eigen::Vector3d::UnitX()) < 0 ? -1.0 : 1.0);
+  // Across the line of sight, towards the image's right.
+  Eigen::Vector3d across = n.cross(forward).normalized();
+  if (across.x() < 0) across = -across;
   const Eigen::Vector3d a = 0.5 * o.width_m * across, d = 0.5 * o.depth_m * forward;
   GroundPatch patch;
   patch.plane = CameraPlane{n, plane.distance};
@@ -439,8 +441,6 @@ struct MonoVisualOdometry::State {
     return true;
   }
 
-  // The current model in the reference camera frame (the seed pose).
-  const GroundPatch& Patch() const { return seed; }
 
   bool VerticesInView(const Rigid3d& cur_from_ref_pose) const {
     for (const Eigen::Vector3d& v : seed.vertices) {
@@ -595,7 +595,6 @@ struct MonoVisualOdometry::State {
     std::vector<float> abs_res;
     double sigma = std::numeric_limits<double>::infinity();
     step->level_iterations.clear();
-    Evaluation last;
     for (int l = top; l >= 0; --l) {
       const Level& lv = levels[static_cast<size_t>(l)];
       const Points& p = points[static_cast<size_t>(l)];
@@ -638,7 +637,6 @@ struct MonoVisualOdometry::State {
           H = H_prev;
           g = g_prev;
         } else {
-          last = ev;
           sigma = ev.sigma;
           prev_cost = cost;
           prev_T = *T;
@@ -674,8 +672,7 @@ struct MonoVisualOdometry::State {
       step->level_iterations.push_back(it);
       step->iterations += it;
     }
-    step->residual_rms_dn = last.rms;
-    // Visibility at full resolution at the final pose.
+    // Visibility and residual at full resolution at the final pose.
     const Evaluation fin = Accumulate(levels[0], points[0], *T, *a, *b, 0.0, false, nullptr, nullptr, &abs_res);
     step->visible = fin.visible;
     step->residual_rms_dn = fin.rms;
@@ -700,7 +697,8 @@ void MonoVisualOdometry::set_rover_from_camera(const Rigid3d& rover_from_camera)
 
 int64_t MonoVisualOdometry::reference_id() const { return state_->has_reference ? state_->reference_id : -1; }
 
-const GroundPatch& MonoVisualOdometry::patch() const { return state_->Patch(); }
+// The model always lies at its seed pose in the reference camera frame.
+const GroundPatch& MonoVisualOdometry::patch() const { return state_->seed; }
 
 MonoVoStep MonoVisualOdometry::Process(int64_t id, const cv::Mat& image, const std::optional<Rigid3d>& prior) {
   const auto t0 = Clock::now();
