@@ -159,6 +159,19 @@ TEST(CliMonoOdometryBadInput, APlaneBehindTheCameraIsOneLineAndExitTwo) {
   EXPECT_EQ(big.exit_code, 2);
   EXPECT_EQ(testing::CountLines(big.err), 1) << big.err;
   EXPECT_NE(big.err.find("--patch-width"), std::string::npos) << big.err;
+  // A ground-target image that does not exist, and one without a chessboard.
+  const fs::path missing = dir.path() / "no-such-board.png";
+  const auto nofile = RunCli({"odometry", good.string(), "--method", "mono", "--ground-target", missing.string(),
+                              "--out", (dir.path() / "ws4").string(), "--quiet"});
+  EXPECT_EQ(nofile.exit_code, 2);
+  EXPECT_EQ(testing::CountLines(nofile.err), 1) << nofile.err;
+  EXPECT_NE(nofile.err.find("no-such-board.png"), std::string::npos) << nofile.err;
+  const auto noboard = RunCli({"odometry", good.string(), "--method", "mono", "--ground-target",
+                               (good / ds.frames[0].left).string(), "--out", (dir.path() / "ws5").string(), "--quiet"});
+  EXPECT_EQ(noboard.exit_code, 2);
+  EXPECT_EQ(testing::CountLines(noboard.err), 1) << noboard.err;
+  EXPECT_NE(noboard.err.find("chessboard"), std::string::npos) << noboard.err;
+  EXPECT_FALSE(fs::exists(dir.path() / "ws5" / "trajectory.tum"));
   // The same dataset runs when the calibration is sound.
   const auto ok = RunCli({"odometry", good.string(), "--method", "mono", "--out", (dir.path() / "ws3").string(), "--quiet"});
   EXPECT_EQ(ok.exit_code, 0) << ok.err;

@@ -234,6 +234,10 @@ OdometryRun RunMono(const Dataset& ds, int n, const OdometryRunOptions& options,
   CameraPlane plane;
   std::string plane_source;
   if (!options.ground_target.empty()) {
+    // Checked here: OpenCV would also print a warning of its own for a missing file.
+    if (!std::filesystem::is_regular_file(options.ground_target)) {
+      throw Error(options.ground_target, "--ground-target", "an existing image file of the chessboard on the ground");
+    }
     const cv::Mat target = read(options.ground_target);
     plane = PlaneFromChessboard(target, ideal, options.target_cols, options.target_rows, options.target_square_m,
                                 options.ground_target);
