@@ -38,12 +38,27 @@ uint64_t UniformIndex(std::mt19937_64& rng, uint64_t n) {
   return static_cast<uint64_t>(m >> 64);
 }
 
-// eᵀ S⁻¹ e by Cholesky; +infinity if S is not positive definite.
+// Inverse of a symmetric 3×3 matrix by cofactors (its upper triangle is
+// read); false unless it is positive definite by Sylvester's criterion. In
+// closed form because it runs for every point of every RANSAC hypothesis and
+// Gauss–Newton iteration, where a general 3×3 Cholesky dominated the step.
+bool InverseSpd3(const Eigen::Matrix3d& s, Eigen::Matrix3d* inverse) {
+  const double a = s(0, 0), b = s(0, 1), c = s(0, 2), d = s(1, 1), e = s(1, 2), f = s(2, 2);
+  const double m00 = d * f - e * e, m01 = c * e - b * f, m02 = b * e - c * d;
+  const double minor2 = a * d - b * b;
+  const double det = a * m00 + b * m01 + c * m02;
+  if (!(a > 0.0) || !(minor2 > 0.0) || !(det > 0.0) || !std::isfinite(det)) return false;
+  const double k = 1.0 / det;
+  const double m11 = a * f - c * c, m12 = b * c - a * e;
+  *inverse << m00 * k, m01 * k, m02 * k, m01 * k, m11 * k, m12 * k, m02 * k, m12 * k, minor2 * k;
+  return true;
+}
+
+// eᵀ S⁻¹ e; +infinity if S is not positive definite.
 double Mahalanobis2(const Eigen::Vector3d& e, const Eigen::Matrix3d& s) {
-  const Eigen::LLT<Eigen::Matrix3d> llt(s);
-  if (llt.info() != Eigen::Success) return kInf;
-  const Eigen::Vector3d y = llt.matrixL().solve(e);
-  return y.squaredNorm();
+  Eigen::Matrix3d w;
+  if (!InverseSpd3(s, &w)) return kInf;
+  return e.dot(w * e);
 }
 
 // Spread of a point set: sqrt of the two largest eigenvalues of its scatter
@@ -132,9 +147,8 @@ bool Linearize(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matri
     const Eigen::Vector3d q = r * p2[i] + t.translation;
     const Eigen::Vector3d e = p1[i] - q;
     const Eigen::Matrix3d s2 = r * c2[i] * r.transpose();
-    const Eigen::LLT<Eigen::Matrix3d> llt(c1[i] + s2);
-    if (llt.info() != Eigen::Success) return false;
-    const Eigen::Matrix3d w = llt.solve(Eigen::Matrix3d::Identity());
+    Eigen::Matrix3d w;
+    if (!InverseSpd3(c1[i] + s2, &w)) return false;
     const Eigen::Vector3d we = w * e;
     Eigen::Matrix<double, 3, 6> a;
     a.leftCols<3>().setIdentity();

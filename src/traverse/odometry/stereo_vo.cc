@@ -21,7 +21,7 @@ double MsSince(Clock::time_point t0) { return std::chrono::duration<double, std:
 }  // namespace
 
 void StereoVoOptions::Bind(OptionsBinder& b) {
-  b.Add("features", &detector, "VO: feature detector and descriptor (surf, sift, orb)");
+  b.Add("features", &detector, "VO: feature detector and descriptor (usurf: upright SURF, surf, sift, orb)");
   features.Bind(b);
   b.Add("bucket-size", &bucketing.cell_width, "VO: feature bucketing cell size [px] (square cells)");
   b.Add("bucket-features", &bucketing.max_per_cell, "VO: strongest features kept per bucket");
@@ -42,8 +42,8 @@ void StereoVoOptions::Bind(OptionsBinder& b) {
 }
 
 void StereoVoOptions::Check() const {
-  if (detector != "surf" && detector != "sift" && detector != "orb") {
-    throw Error("--features", "", fmt::format("one of surf, sift, orb, got '{}'", detector));
+  if (detector != "usurf" && detector != "surf" && detector != "sift" && detector != "orb") {
+    throw Error("--features", "", fmt::format("one of usurf, surf, sift, orb, got '{}'", detector));
   }
   features.Check();
   // The cell is square (--bucket-size sets its width; the height follows).

@@ -100,7 +100,7 @@ void ExpectMotionNear(const Rigid3d& est, const Rigid3d& gt, double metres, doub
 }
 
 TEST_F(RenderedSteps, EveryDetectorRecoversTheRenderedMotion) {
-  for (const std::string detector : {"surf", "sift", "orb"}) {
+  for (const std::string detector : {"usurf", "surf", "sift", "orb"}) {
     SCOPED_TRACE(detector);
     StereoVoOptions options;
     options.detector = detector;

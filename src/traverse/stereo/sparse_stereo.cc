@@ -76,6 +76,36 @@ cv::Mat SampleWindow(const cv::Mat& image, double cx, double cy, int w, int h) {
   return out;
 }
 
+// The strip's column sums and squares and the cross term Σ (t − t̄)·s of
+// every candidate, as saxpy rows; compiled twice (baseline and AVX2 + FMA,
+// chosen at run time) because it is the stereo matcher's inner loop.
+__attribute__((always_inline)) inline void StripSumsBody(const cv::Mat& strip, const cv::Mat& templ, float t_mean,
+                                                         float* acc, float* col_sum, float* col_sq) {
+  const int w = templ.cols, n = strip.cols - w + 1;
+  for (int r = 0; r < w; ++r) {
+    const float* t = templ.ptr<float>(r);
+    const float* srow = strip.ptr<float>(r);
+    for (int c = 0; c < strip.cols; ++c) {
+      col_sum[c] += srow[c];
+      col_sq[c] += srow[c] * srow[c];
+    }
+    for (int c = 0; c < w; ++c) {
+      const float tc = t[c] - t_mean;
+      const float* src = srow + c;
+      for (int k = 0; k < n; ++k) acc[k] += tc * src[k];
+    }
+  }
+}
+
+void StripSums(const cv::Mat& strip, const cv::Mat& templ, float t_mean, float* acc, float* col_sum, float* col_sq) {
+  StripSumsBody(strip, templ, t_mean, acc, col_sum, col_sq);
+}
+
+__attribute__((target("avx2,fma"))) void StripSumsAvx2(const cv::Mat& strip, const cv::Mat& templ, float t_mean,
+                                                        float* acc, float* col_sum, float* col_sq) {
+  StripSumsBody(strip, templ, t_mean, acc, col_sum, col_sq);
+}
+
 // ZNCC of `templ` (w × w) against every w × w window of `strip` (w rows),
 // candidate k at strip columns [k, k + w): scores[k]. The window sums come
 // from running column sums and the cross term is accumulated over k as
@@ -103,20 +133,8 @@ void ZnccAlongStrip(const cv::Mat& strip, const cv::Mat& templ, std::vector<floa
   acc.assign(static_cast<size_t>(n), 0.0f);
   col_sum.assign(static_cast<size_t>(strip.cols), 0.0f);
   col_sq.assign(static_cast<size_t>(strip.cols), 0.0f);
-  for (int r = 0; r < w; ++r) {
-    const float* t = templ.ptr<float>(r);
-    const float* srow = strip.ptr<float>(r);
-    for (int c = 0; c < strip.cols; ++c) {
-      col_sum[static_cast<size_t>(c)] += srow[c];
-      col_sq[static_cast<size_t>(c)] += srow[c] * srow[c];
-    }
-    for (int c = 0; c < w; ++c) {
-      const float tc = static_cast<float>(t[c] - t_mean);
-      const float* src = srow + c;
-      float* a = acc.data();
-      for (int k = 0; k < n; ++k) a[k] += tc * src[k];
-    }
-  }
+  static const auto sums = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") ? StripSumsAvx2 : StripSums;
+  sums(strip, templ, static_cast<float>(t_mean), acc.data(), col_sum.data(), col_sq.data());
   double s_sum = 0.0, s_sq = 0.0;
   for (int c = 0; c < w; ++c) {
     s_sum += col_sum[static_cast<size_t>(c)];
