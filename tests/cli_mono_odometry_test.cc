@@ -1,8 +1,8 @@
 // `traverse odometry --method mono` end to end: the side-looking camera over
 // the simulated flat ground on a short arc (45°, 2.5 m radius), with and
 // without ±30 % illumination changes between frames, against the ground
-// truth; a textureless frame as a flagged fallback; bad calibration -> one
-// line, exit 2.
+// truth; a textureless frame as a flagged fallback; the real KITTI sequence
+// with a forward camera; bad calibration -> one line, exit 2.
 #include <gtest/gtest.h>
 
 #include <stdexcept>
@@ -123,6 +123,57 @@ TEST_F(CliMonoOdometry, ShortArcWithinTheGoalAlsoUnderIlluminationChangeAndFallb
   }
 }
 
+// The real KITTI sequence (51 frames, 51.9 m at ~1 m per frame, turning
+// ~90° on a ramp): the forward camera 1.65 m above the road with the model on
+// the lane ahead, 4 × 2 m with its near edge 8 m out (so it stays in view
+// over a 1 m step), asphalt's weak gradients (> 6 DN/px) and the plane's
+// tilt estimated in every step.
+//
+// The bound comes from the data: with the plane fixed to the nominal
+// mounting the steps come out 12 % long (58.0 m for 51.9 m; final error
+// 8.6 %), because the road's grade to the camera is 1-2.5° (what the tilt
+// estimates show). A final error under 5 % fails as soon as the estimated
+// tilt no longer corrects that scale or a step of the turn is lost.
+// Measured: 2.4 %, ATE 0.65 m (gcc Release and clang ASan alike).
+TEST(CliMonoOdometryKitti, ForwardCameraOnTheRoadWithThePlaneTiltEstimated) {
+  TRV_REQUIRE_DATA("kitti_seq2");
+  testing::TempDir dir;
+  const fs::path seq = testing::DataDir() / "kitti_seq2";
+  const fs::path ws = dir.path() / "ws";
+  const auto r = RunCli({"odometry", seq.string(), "--method", "mono", "--patch-width", "4", "--patch-depth", "2",
+                         "--patch-distance", "9", "--min-gradient", "6", "--mono-plane-tilt", "1", "--out",
+                         ws.string(), "--quiet"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = ReadJson(ws / "odometry.json");
+  const nlohmann::json& s = j["summary"];
+  EXPECT_EQ(s["frames"], 51);
+  EXPECT_EQ(s["failed_steps"], 0);
+  EXPECT_LT(s["final_error_pct"].get<double>(), 5.0);
+  EXPECT_LT(s["ate_rmse_m"].get<double>(), 1.5);
+  // Every step measured its plane; the model is re-seeded as it closes in.
+  for (size_t k = 1; k < j["frames"].size(); ++k) {
+    const nlohmann::json& v = j["frames"][k]["vo"];
+    EXPECT_TRUE(v["ok"].get<bool>()) << k;
+    EXPECT_EQ(v["plane_tilt_deg"].size(), 2u) << k;
+  }
+  EXPECT_GE(s["reseeds"].get<int>(), 40);
+  // The turn: the final heading against the ground truth's.
+  const Dataset ds = ReadDataset(seq);
+  ASSERT_TRUE(ds.groundtruth.has_value());
+  const Trajectory est = ReadTumTrajectory(ws / "trajectory.tum");
+  ASSERT_EQ(est.size(), 51u);
+  auto yaw = [](const Rigid3d& p) {
+    const Eigen::Matrix3d m = p.RotationMatrix();
+    return std::atan2(m(1, 0), m(0, 0));
+  };
+  const Rigid3d gt_first = *ds.groundtruth->Interpolate(ds.frames.front().t, 1e-3);
+  const Rigid3d gt_last = *ds.groundtruth->Interpolate(ds.frames.back().t, 1e-3);
+  const double gt_turn = yaw(gt_first.Inverse() * gt_last);
+  const double est_turn = yaw(*est.Interpolate(ds.frames.back().t, 1e-3));
+  EXPECT_GT(std::abs(gt_turn), 60.0 * M_PI / 180.0);
+  EXPECT_NEAR(est_turn, gt_turn, 2.0 * M_PI / 180.0);
+}
+
 // Bad calibration needs no simulation: a two-frame dataset written here.
 TEST(CliMonoOdometryBadInput, APlaneBehindTheCameraIsOneLineAndExitTwo) {
   testing::TempDir dir;
@@ -172,6 +223,14 @@ TEST(CliMonoOdometryBadInput, APlaneBehindTheCameraIsOneLineAndExitTwo) {
   EXPECT_EQ(testing::CountLines(noboard.err), 1) << noboard.err;
   EXPECT_NE(noboard.err.find("chessboard"), std::string::npos) << noboard.err;
   EXPECT_FALSE(fs::exists(dir.path() / "ws5" / "trajectory.tum"));
+  // Out-of-range estimator options name themselves.
+  for (const auto& [option, value] : {std::pair{"--mono-plane-tilt", "-1"}, std::pair{"--mono-search-yaw", "90"}}) {
+    const auto bad = RunCli({"odometry", good.string(), "--method", "mono", option, value, "--out",
+                             (dir.path() / "ws6").string(), "--quiet"});
+    EXPECT_EQ(bad.exit_code, 2) << option;
+    EXPECT_EQ(testing::CountLines(bad.err), 1) << bad.err;
+    EXPECT_NE(bad.err.find(option), std::string::npos) << bad.err;
+  }
   // The same dataset runs when the calibration is sound.
   const auto ok = RunCli({"odometry", good.string(), "--method", "mono", "--out", (dir.path() / "ws3").string(), "--quiet"});
   EXPECT_EQ(ok.exit_code, 0) << ok.err;

@@ -100,6 +100,26 @@ double RobustCost(const std::vector<float>& abs_residuals, double k) {
   return c / static_cast<double>(abs_residuals.size());
 }
 
+// Unknowns of one step: the motion (6), the plane's tilt (2, optional), the
+// gain and offset (2, optional).
+constexpr int kMaxParams = 10;
+using Hessian = Eigen::Matrix<double, kMaxParams, kMaxParams>;
+using Gradient = Eigen::Matrix<double, kMaxParams, 1>;
+
+// A plane at the seed plane's distance from the camera: its normal and two
+// unit directions perpendicular to it (the tilt's parameter directions).
+struct PlaneTilt {
+  Eigen::Vector3d normal, b1, b2;
+};
+
+// A step whose residual RMS exceeds this multiple of the recent steps' is
+// estimated again from the searched start.
+constexpr double kRetryResidualFactor = 1.5;
+
+// The model is re-seeded before its image would be scaled by more than this
+// factor (either way) relative to the reference image.
+constexpr double kMaxModelScaleChange = 1.2;
+
 // Coarse pyramid levels with fewer observation points are not used.
 constexpr size_t kMinLevelPoints = 200;
 
@@ -280,7 +300,13 @@ void MonoVoOptions::Bind(OptionsBinder& b) {
   b.Add("mono-search", &search_range,
         "mono: without a prior, search the start along the direction of travel up to this fraction of the "
         "model's distance (0: off)");
+  b.Add("mono-search-yaw", &search_yaw_deg,
+        "mono: the start search also turns about the rover's up axis by up to this angle [deg] (0: translations "
+        "only)");
   b.Add("mono-max-residual", &max_residual_dn, "mono: a step with a larger final residual RMS failed [DN]");
+  b.Add("mono-plane-tilt", &plane_tilt_sigma_deg,
+        "mono: estimate the plane's bank and grade in every step, prior sigma about the seed plane [deg] (0: the "
+        "plane is fixed)");
 }
 
 void MonoVoOptions::Check() const {
@@ -305,6 +331,9 @@ void MonoVoOptions::Check() const {
   if (!(search_range >= 0.0 && search_range <= 1.0)) {
     throw Error("--mono-search", "", fmt::format("a fraction of 0 to 1, got {}", search_range));
   }
+  if (!(search_yaw_deg >= 0.0 && search_yaw_deg <= 30.0)) {
+    throw Error("--mono-search-yaw", "", fmt::format("an angle of 0 to 30 deg, got {}", search_yaw_deg));
+  }
   if (!(max_residual_dn > 0.0)) {
     throw Error("--mono-max-residual", "", fmt::format("a positive residual [DN], got {}", max_residual_dn));
   }
@@ -313,6 +342,9 @@ void MonoVoOptions::Check() const {
   }
   if (!(min_image_stddev >= 0.0)) {
     throw Error("--min-image-stddev", "", fmt::format("a non-negative spread [DN], got {}", min_image_stddev));
+  }
+  if (!(plane_tilt_sigma_deg >= 0.0 && plane_tilt_sigma_deg <= 30.0)) {
+    throw Error("--mono-plane-tilt", "", fmt::format("a prior sigma of 0 to 30 deg, got {}", plane_tilt_sigma_deg));
   }
 }
 
@@ -330,6 +362,8 @@ nlohmann::json MonoVoStep::ToJson() const {
   if (reference_id >= 0) j["reference"] = reference_id;
   if (reseeded) j["reseeded"] = true;
   if (searched) j["searched_start"] = true;
+  if (retried) j["retried"] = true;
+  if (plane_tilt_deg) j["plane_tilt_deg"] = {plane_tilt_deg->x(), plane_tilt_deg->y()};
   return j;
 }
 
@@ -349,6 +383,9 @@ struct MonoVisualOdometry::State {
   int frames_since_good = 1;   // frames since the last successful estimate (for the extrapolation)
   double gain = 1.0, offset = 0.0;
   std::optional<Eigen::Vector3d> travel_direction;  // unit, camera frame
+  Eigen::Vector3d up = -Eigen::Vector3d::UnitY();   // the rover's up axis, camera frame
+  bool lost = false;  // the last step failed: search the next start
+  double typical_rms = 0.0;  // running mean of the accepted steps' residual RMS [DN]
   std::vector<Level> levels;  // the current frame's pyramid (buffers reused)
 
   State(const PinholeCamera& c, const GroundPatch& s, const MonoVoOptions& o) : camera(c), seed(s), options(o) {}
@@ -442,6 +479,28 @@ struct MonoVisualOdometry::State {
   }
 
 
+  // The linear scale of the model's image at `cur_from_ref_pose` relative
+  // to the reference image: the square root of the ratio of the projected
+  // quadrilateral's areas (NaN if a vertex is behind the camera).
+  double ModelImageScale(const Rigid3d& cur_from_ref_pose) const {
+    auto area = [&](const Rigid3d& pose) {
+      std::array<Eigen::Vector2d, 4> q;
+      for (size_t i = 0; i < 4; ++i) {
+        const Eigen::Vector3d c = pose * seed.vertices[i];
+        if (!(c.z() > 1e-6)) return std::numeric_limits<double>::quiet_NaN();
+        q[i] = camera.ProjectUnchecked(c);
+      }
+      double twice = 0.0;  // shoelace
+      for (size_t i = 0; i < 4; ++i) {
+        const Eigen::Vector2d& a = q[i];
+        const Eigen::Vector2d& b = q[(i + 1) % 4];
+        twice += a.x() * b.y() - a.y() * b.x();
+      }
+      return 0.5 * std::abs(twice);
+    };
+    return std::sqrt(area(cur_from_ref_pose) / area(Rigid3d()));
+  }
+
   bool VerticesInView(const Rigid3d& cur_from_ref_pose) const {
     for (const Eigen::Vector3d& v : seed.vertices) {
       const Eigen::Vector3d c = cur_from_ref_pose * v;
@@ -459,9 +518,12 @@ struct MonoVisualOdometry::State {
   };
 
   // One pass over the points of `l`: residuals at pose T, gain a, offset b;
-  // accumulates the normal equations (H: 8×8 upper triangle, g) when asked.
+  // accumulates the normal equations when asked (H, g over the motion, then
+  // the plane's tilt when `tilt` is given, then gain and offset when
+  // `gain_terms`). With `tilt`, the points lie on the plane of that normal at
+  // the seed plane's distance, on their stored rays.
   Evaluation Accumulate(const Level& lv, const Points& p, const Rigid3d& T, double a, double b, double huber,
-                        bool gain_terms, Eigen::Matrix<double, 8, 8>* H, Eigen::Matrix<double, 8, 1>* g,
+                        bool gain_terms, const PlaneTilt* tilt, Hessian* H, Gradient* g,
                         std::vector<float>* abs_residuals) const {
     const Eigen::Matrix3f R = T.RotationMatrix().cast<float>();
     const Eigen::Vector3f t = T.translation.cast<float>();
@@ -470,31 +532,52 @@ struct MonoVisualOdometry::State {
     const float umax = static_cast<float>(lv.width - 1), vmax = static_cast<float>(lv.height - 1);
     const float af = static_cast<float>(a), bf = static_cast<float>(b), hk = static_cast<float>(huber);
     const float mean_i0 = p.mean_i0;
-    float h[36] = {0};  // upper triangle of the 8×8 in float blocks, flushed to double per chunk
-    double hd[36] = {0}, gd[8] = {0};
-    float gf[8] = {0};
+    constexpr int kTri = kMaxParams * (kMaxParams + 1) / 2;
+    float h[kTri] = {0};  // upper triangle in float blocks, flushed to double per chunk
+    double hd[kTri] = {0}, gd[kMaxParams] = {0};
+    float gf[kMaxParams] = {0};
+    // Tilted plane: X = X₀ · d / (n·X₀) for the stored X₀ (on the seed
+    // plane, so on the point's ray); the tilt directions b₁, b₂ ⟂ n.
+    const bool tilted = tilt != nullptr;
+    Eigen::Vector3f tn = Eigen::Vector3f::Zero(), tb1 = tn, tb2 = tn;
+    float td = 1.0f;
+    if (tilted) {
+      tn = tilt->normal.cast<float>();
+      tb1 = tilt->b1.cast<float>();
+      tb2 = tilt->b2.cast<float>();
+      td = static_cast<float>(seed.plane.distance);
+    }
     Evaluation ev;
     double sq = 0.0;
     double s0 = 0.0, s00 = 0.0, s1 = 0.0, s11 = 0.0;
     abs_residuals->clear();
     const size_t n = p.size();
     int in_chunk = 0;
-    const int nvar = gain_terms ? 8 : 6;
+    const int nvar = 6 + (tilted ? 2 : 0) + (gain_terms ? 2 : 0);
     auto flush = [&] {
-      for (int k = 0; k < 36; ++k) {
+      for (int k = 0; k < kTri; ++k) {
         hd[k] += h[k];
         h[k] = 0;
       }
-      for (int k = 0; k < 8; ++k) {
+      for (int k = 0; k < kMaxParams; ++k) {
         gd[k] += gf[k];
         gf[k] = 0;
       }
       in_chunk = 0;
     };
     for (size_t i = 0; i < n; ++i) {
-      const float X = R(0, 0) * p.x[i] + R(0, 1) * p.y[i] + R(0, 2) * p.z[i] + t.x();
-      const float Y = R(1, 0) * p.x[i] + R(1, 1) * p.y[i] + R(1, 2) * p.z[i] + t.y();
-      const float Z = R(2, 0) * p.x[i] + R(2, 1) * p.y[i] + R(2, 2) * p.z[i] + t.z();
+      float px = p.x[i], py = p.y[i], pz = p.z[i];
+      if (tilted) {
+        const float nx = tn.x() * px + tn.y() * py + tn.z() * pz;
+        if (!(nx > 1e-6f)) continue;
+        const float k = td / nx;
+        px *= k;
+        py *= k;
+        pz *= k;
+      }
+      const float X = R(0, 0) * px + R(0, 1) * py + R(0, 2) * pz + t.x();
+      const float Y = R(1, 0) * px + R(1, 1) * py + R(1, 2) * pz + t.y();
+      const float Z = R(2, 0) * px + R(2, 1) * py + R(2, 2) * pz + t.z();
       if (!(Z > 1e-4f)) continue;
       const float iz = 1.0f / Z;
       const float u = fx * X * iz + cx, v = fy * Y * iz + cy;
@@ -512,11 +595,22 @@ struct MonoVisualOdometry::State {
       sq += static_cast<double>(e) * e;
       const float w = (hk > 0.0f && ae > hk) ? hk / ae : 1.0f;
       if (H == nullptr) continue;
-      float J[8];
+      float J[kMaxParams];
       MotionObservationRow(fx, fy, X, Y, Z, 0.5f * (p.gx[i] + af * s[1]), 0.5f * (p.gy[i] + af * s[2]), J);
-      // Gain about the reference mean, so gain and offset are nearly orthogonal.
-      J[6] = s[0] - mean_i0;
-      J[7] = 1.0f;
+      int next = 6;
+      if (tilted) {
+        // ∂X/∂τₖ = −X (X·bₖ)/d in the reference frame, so the row is
+        // −(X·bₖ)/d · J_ρ·(R X) with J_ρ the translation part.
+        const float rx = X - t.x(), ry = Y - t.y(), rz = Z - t.z();  // R X
+        const float jr = J[0] * rx + J[1] * ry + J[2] * rz;
+        J[next++] = -(tb1.x() * px + tb1.y() * py + tb1.z() * pz) / td * jr;
+        J[next++] = -(tb2.x() * px + tb2.y() * py + tb2.z() * pz) / td * jr;
+      }
+      if (gain_terms) {
+        // Gain about the reference mean, so gain and offset are nearly orthogonal.
+        J[next++] = s[0] - mean_i0;
+        J[next++] = 1.0f;
+      }
       int k = 0;
       for (int r = 0; r < nvar; ++r) {
         const float wr = w * J[r];
@@ -550,25 +644,39 @@ struct MonoVisualOdometry::State {
     return ev;
   }
 
-  // The start among `around` and translations along `direction` (camera
-  // frame) of up to ±search_range × the model's distance, by the robust
+  // The start among `centres` and, about each, the grid of translations
+  // along `direction` (camera frame) of up to ±search_range × the model's
+  // distance and turns about `up` of up to ±search_yaw_deg, by the robust
   // cost on the coarsest level after photometric normalisation.
-  Rigid3d SearchStart(const std::vector<Level>& levels, const Rigid3d& around, const Eigen::Vector3d& direction) const {
+  Rigid3d SearchStart(const std::vector<Level>& levels, const std::vector<Rigid3d>& centres,
+                      const Eigen::Vector3d& direction, const Eigen::Vector3d& up) const {
     const int top = static_cast<int>(std::min(points.size(), levels.size())) - 1;
     const Level& lv = levels[static_cast<size_t>(top)];
     const Points& p = points[static_cast<size_t>(top)];
     const Eigen::Vector3d centre = 0.25 * (seed.vertices[0] + seed.vertices[1] + seed.vertices[2] + seed.vertices[3]);
     const double range = options.search_range * centre.norm();
-    std::vector<float> abs_res;
-    Rigid3d best = around;
-    double best_cost = std::numeric_limits<double>::infinity();
     const int n = 8;
-    for (int i = -n; i <= n + 1; ++i) {
-      Rigid3d T = around;
-      if (i <= n) T.translation = around.translation + (range * i / n) * direction;
-      const Evaluation ev = Accumulate(lv, p, T, 1.0, 0.0, 0.0, false, nullptr, nullptr, &abs_res);
+    const int m = options.search_yaw_deg > 0 ? 2 : 0;
+    const double yaw_step = m > 0 ? options.search_yaw_deg * M_PI / 180.0 / m : 0.0;
+    std::vector<Rigid3d> candidates;
+    for (const Rigid3d& around : centres) {
+      candidates.push_back(around);
+      for (int j = -m; j <= m; ++j) {
+        const Eigen::Quaterniond turn(Eigen::AngleAxisd(yaw_step * j, up));
+        for (int i = -n; i <= n; ++i) {
+          candidates.push_back(
+              Rigid3d(turn * around.rotation, turn * around.translation + (range * i / n) * direction));
+        }
+      }
+    }
+    std::vector<float> abs_res;
+    Rigid3d best = centres.front();
+    double best_cost = std::numeric_limits<double>::infinity();
+    for (const Rigid3d& T : candidates) {
+      const Evaluation ev = Accumulate(lv, p, T, 1.0, 0.0, 0.0, false, nullptr, nullptr, nullptr, &abs_res);
       if (ev.visible < static_cast<int>(options.min_visible_fraction * p.size()) || ev.visible < 10) continue;
-      const Evaluation norm = Accumulate(lv, p, T, ev.moment_gain, ev.moment_offset, 0.0, false, nullptr, nullptr, &abs_res);
+      const Evaluation norm =
+          Accumulate(lv, p, T, ev.moment_gain, ev.moment_offset, 0.0, false, nullptr, nullptr, nullptr, &abs_res);
       const double cost = RobustCost(abs_res, options.huber_k > 0 ? options.huber_k * std::max(norm.sigma, 0.5) : 0.0);
       if (cost < best_cost) {
         best_cost = cost;
@@ -578,23 +686,52 @@ struct MonoVisualOdometry::State {
     return best;
   }
 
-  // Largest image displacement [level-0 px] of a model vertex between two poses.
-  double VertexShift(const Rigid3d& a, const Rigid3d& b) const {
+  // The seed model's vertex on the plane of normal n (at the seed's distance).
+  Eigen::Vector3d TiltedVertex(const Eigen::Vector3d& v, const Eigen::Vector3d& n) const {
+    return v * (seed.plane.distance / n.dot(v));
+  }
+
+  // Largest image displacement [level-0 px] of a model vertex between two
+  // poses (and plane normals).
+  double VertexShift(const Rigid3d& a, const Eigen::Vector3d& na, const Rigid3d& b, const Eigen::Vector3d& nb) const {
     double m = 0.0;
     for (const Eigen::Vector3d& v : seed.vertices) {
-      const Eigen::Vector3d pa = a * v, pb = b * v;
+      const Eigen::Vector3d pa = a * TiltedVertex(v, na), pb = b * TiltedVertex(v, nb);
       if (pa.z() <= 1e-6 || pb.z() <= 1e-6) return std::numeric_limits<double>::infinity();
       m = std::max(m, (camera.ProjectUnchecked(pa) - camera.ProjectUnchecked(pb)).norm());
     }
     return m;
   }
 
-  // Coarse-to-fine Gauss-Newton from the initial pose; updates cur_from_ref, gain, offset.
-  void Estimate(const std::vector<Level>& levels, Rigid3d* T, double* a, double* b, MonoVoStep* step) const {
+  // The plane's tilt from the seed plane: its normal and two unit directions
+  // perpendicular to it (across and along the line of sight).
+  PlaneTilt MakeTilt(const Eigen::Vector3d& normal) const {
+    PlaneTilt t;
+    t.normal = normal.normalized();
+    const Eigen::Vector3d across = (seed.vertices[1] - seed.vertices[0]).normalized();
+    t.b1 = (across - across.dot(t.normal) * t.normal).normalized();
+    t.b2 = t.normal.cross(t.b1);
+    return t;
+  }
+
+  // The tilt's coordinates relative to the seed normal [rad]: (bank about
+  // the line of sight, grade about the across axis).
+  Eigen::Vector2d TiltAngles(const Eigen::Vector3d& normal) const {
+    const PlaneTilt t0 = MakeTilt(seed.plane.normal);
+    return Eigen::Vector2d(std::atan2(normal.dot(t0.b1), normal.dot(t0.normal)),
+                           std::atan2(normal.dot(t0.b2), normal.dot(t0.normal)));
+  }
+
+  // Coarse-to-fine Gauss-Newton from the initial pose; updates the pose,
+  // gain, offset and (when estimated) the plane normal.
+  void Estimate(const std::vector<Level>& levels, Rigid3d* T, double* a, double* b, Eigen::Vector3d* normal,
+                MonoVoStep* step) const {
     const int top = static_cast<int>(std::min(points.size(), levels.size())) - 1;
     std::vector<float> abs_res;
     double sigma = std::numeric_limits<double>::infinity();
     step->level_iterations.clear();
+    const bool tilt = options.plane_tilt_sigma_deg > 0.0;
+    const double tilt_sigma = options.plane_tilt_sigma_deg * M_PI / 180.0;
     for (int l = top; l >= 0; --l) {
       const Level& lv = levels[static_cast<size_t>(l)];
       const Points& p = points[static_cast<size_t>(l)];
@@ -606,32 +743,47 @@ struct MonoVisualOdometry::State {
       double lambda = 0.0;
       Rigid3d prev_T = *T;
       double prev_a = *a, prev_b = *b;
-      Eigen::Matrix<double, 8, 8> H_prev = Eigen::Matrix<double, 8, 8>::Zero();
-      Eigen::Matrix<double, 8, 1> g_prev = Eigen::Matrix<double, 8, 1>::Zero();
+      Eigen::Vector3d prev_n = *normal;
+      Hessian H_prev = Hessian::Zero();
+      Gradient g_prev = Gradient::Zero();
       // Gain and offset by photometric normalisation on the coarse levels
       // (the least-squares gain is meaningless while the images are still
       // misaligned), jointly with the motion at full resolution.
       const bool joint_gain = options.estimate_gain && l == 0;
       const bool moment_gain = options.estimate_gain && !joint_gain;
-      const int nvar = joint_gain ? 8 : 6;
+      const int it_tilt = 6, it_gain = tilt ? 8 : 6;  // parameter indices
+      const int nvar = it_gain + (joint_gain ? 2 : 0);
       for (; it < options.max_iterations; ++it) {
-        Eigen::Matrix<double, 8, 8> H;
-        Eigen::Matrix<double, 8, 1> g;
+        Hessian H;
+        Gradient g;
         const double weight_huber =
             level_huber >= 0 ? level_huber
                              : (options.huber_k > 0 && std::isfinite(sigma) ? options.huber_k * std::max(sigma, 0.5) : 0.0);
-        const Evaluation ev = Accumulate(lv, p, *T, *a, *b, weight_huber, joint_gain, &H, &g, &abs_res);
+        const PlaneTilt pt = MakeTilt(*normal);
+        const Evaluation ev =
+            Accumulate(lv, p, *T, *a, *b, weight_huber, joint_gain, tilt ? &pt : nullptr, &H, &g, &abs_res);
         // The level's Huber threshold is fixed by its first evaluation.
         if (level_huber < 0 && ev.visible >= 10) {
           level_huber = options.huber_k > 0 ? options.huber_k * std::max(ev.sigma, 0.5) : 0.0;
         }
-        const double cost = ev.visible >= 10 ? RobustCost(abs_res, level_huber) : std::numeric_limits<double>::infinity();
+        double cost = ev.visible >= 10 ? RobustCost(abs_res, level_huber) : std::numeric_limits<double>::infinity();
+        // The tilt's Gaussian prior about the seed plane, weighted as the
+        // residuals are: λ = σ_r² / σ_tilt² per unit of Σ residual².
+        if (tilt && ev.visible >= 10) {
+          const double sr = std::max(ev.sigma, 0.5);
+          const double prior_weight = sr * sr / (tilt_sigma * tilt_sigma);
+          const Eigen::Vector2d tau = TiltAngles(*normal);
+          cost += 0.5 * prior_weight * tau.squaredNorm() / ev.visible;
+          H.block<2, 2>(it_tilt, it_tilt) += prior_weight * Eigen::Matrix2d::Identity();
+          g.segment<2>(it_tilt) -= prior_weight * tau;
+        }
         if (cost > prev_cost * (1.0 + 1e-9) || !std::isfinite(cost)) {
           if (!std::isfinite(prev_cost)) break;  // nothing visible from the start
           // Undo, and retry from the last good estimate with more damping.
           *T = prev_T;
           *a = prev_a;
           *b = prev_b;
+          *normal = prev_n;
           lambda = lambda > 0 ? lambda * 10.0 : 1e-3;
           if (lambda > 1e3) break;
           H = H_prev;
@@ -642,6 +794,7 @@ struct MonoVisualOdometry::State {
           prev_T = *T;
           prev_a = *a;
           prev_b = *b;
+          prev_n = *normal;
           H_prev = H;
           g_prev = g;
           lambda = lambda > 1e-5 ? lambda / 10.0 : 0.0;
@@ -651,18 +804,24 @@ struct MonoVisualOdometry::State {
         Eigen::VectorXd delta = A.ldlt().solve(g.head(nvar));
         if (!delta.allFinite()) break;
         // A gain step beyond 20 % is a bad linearisation, not an illumination change.
-        if (nvar == 8 && std::abs(delta(6)) > 0.2) delta *= 0.2 / std::abs(delta(6));
+        if (joint_gain && std::abs(delta(it_gain)) > 0.2) delta *= 0.2 / std::abs(delta(it_gain));
         if (moment_gain && ev.visible >= 10) {
           *a = ev.moment_gain;
           *b = ev.moment_offset;
         }
         const Rigid3d next = ExpSE3(delta.head<6>()) * *T;
-        const double shift = VertexShift(*T, next);
+        Eigen::Vector3d next_n = *normal;
+        if (tilt) {
+          const PlaneTilt at = MakeTilt(*normal);
+          next_n = (at.normal + delta(it_tilt) * at.b1 + delta(it_tilt + 1) * at.b2).normalized();
+        }
+        const double shift = VertexShift(*T, *normal, next, next_n);
         *T = next;
+        *normal = next_n;
         if (joint_gain) {
           // a·I₁ + b = a·(I₁ − m) + (b + a·m): the step is in (a, b + a·m).
-          *a += delta(6);
-          *b += delta(7) - p.mean_i0 * delta(6);
+          *a += delta(it_gain);
+          *b += delta(it_gain + 1) - p.mean_i0 * delta(it_gain);
         }
         if (shift < options.convergence_px * lv.scale) {
           ++it;
@@ -673,9 +832,12 @@ struct MonoVisualOdometry::State {
       step->iterations += it;
     }
     // Visibility and residual at full resolution at the final pose.
-    const Evaluation fin = Accumulate(levels[0], points[0], *T, *a, *b, 0.0, false, nullptr, nullptr, &abs_res);
+    const PlaneTilt pt = MakeTilt(*normal);
+    const Evaluation fin =
+        Accumulate(levels[0], points[0], *T, *a, *b, 0.0, false, tilt ? &pt : nullptr, nullptr, nullptr, &abs_res);
     step->visible = fin.visible;
     step->residual_rms_dn = fin.rms;
+    if (tilt) step->plane_tilt_deg = TiltAngles(*normal) * (180.0 / M_PI);
   }
 };
 
@@ -693,6 +855,7 @@ MonoVisualOdometry::~MonoVisualOdometry() = default;
 void MonoVisualOdometry::set_rover_from_camera(const Rigid3d& rover_from_camera) {
   State& s = *state_;
   s.travel_direction = rover_from_camera.rotation.conjugate() * Eigen::Vector3d::UnitX();
+  s.up = rover_from_camera.rotation.conjugate() * Eigen::Vector3d::UnitZ();
 }
 
 int64_t MonoVisualOdometry::reference_id() const { return state_->has_reference ? state_->reference_id : -1; }
@@ -748,14 +911,43 @@ MonoVoStep MonoVisualOdometry::Process(int64_t id, const cv::Mat& image, const s
     for (int k = 0; k < s.frames_since_good; ++k) T = *s.velocity * T;
   }
   double a = s.gain, b = s.offset;
+  const Rigid3d start = T;
   // Without a prior or a motion history (the first step, or after a
   // failure), start from the best of several translations along the
   // direction of travel, compared on the coarsest level.
-  if (!prior && (!s.velocity || s.frames_since_good > 1) && s.travel_direction && s.options.search_range > 0) {
-    T = s.SearchStart(levels, T, *s.travel_direction);
+  if (!prior && (!s.velocity || s.lost) && s.travel_direction && s.options.search_range > 0) {
+    // After a failure the extrapolated motion may be wrong: rest too.
+    std::vector<Rigid3d> centres = {T};
+    if (s.lost) centres.push_back(Rigid3d());
+    T = s.SearchStart(levels, centres, *s.travel_direction, s.up);
     step.searched = true;
   }
-  s.Estimate(levels, &T, &a, &b, &step);
+  Eigen::Vector3d normal = s.seed.plane.normal;
+  s.Estimate(levels, &T, &a, &b, &normal, &step);
+  // A residual well above the recent steps' is a wrong basin more often
+  // than a changed scene: estimate again from the searched start and keep
+  // the better fit.
+  if (!step.searched && s.typical_rms > 0.0 && step.residual_rms_dn > kRetryResidualFactor * s.typical_rms &&
+      s.travel_direction && s.options.search_range > 0) {
+    MonoVoStep again = step;
+    again.iterations = 0;
+    Rigid3d T2 = s.SearchStart(levels, {start}, *s.travel_direction, s.up);
+    double a2 = s.gain, b2 = s.offset;
+    Eigen::Vector3d normal2 = s.seed.plane.normal;
+    s.Estimate(levels, &T2, &a2, &b2, &normal2, &again);
+    again.iterations += step.iterations;
+    again.retried = true;
+    if (again.residual_rms_dn < step.residual_rms_dn) {
+      again.searched = true;
+      step = again;
+      T = T2;
+      a = a2;
+      b = b2;
+    } else {
+      step.retried = true;
+      step.iterations = again.iterations;
+    }
+  }
   step.gain = a;
   step.offset_dn = b;
 
@@ -779,13 +971,21 @@ MonoVoStep MonoVisualOdometry::Process(int64_t id, const cv::Mat& image, const s
     s.cur_from_ref = T;
     s.gain = a;
     s.offset = b;
+    s.typical_rms = s.typical_rms > 0.0 ? 0.7 * s.typical_rms + 0.3 * step.residual_rms_dn : step.residual_rms_dn;
     step.motion = T.Inverse();
-    if (!s.VerticesInView(T)) {
+    s.lost = false;
+    // Re-seed when a vertex has left the view, or when the model's image
+    // would be scaled too much at the next frame if the motion goes on (a
+    // forward-looking camera closing in on the model): the stored points
+    // and gradients no longer describe it there.
+    const double scale = s.ModelImageScale(v * T);
+    if (!s.VerticesInView(T) || !(std::max(scale, 1.0 / scale) <= kMaxModelScaleChange)) {
       std::string why;
       if (s.Seed(levels, id, &why)) step.reseeded = true;
     }
   } else {
     ++s.frames_since_good;
+    s.lost = true;
     // The frame's pose comes from the caller's fallback; measure the next
     // frames against it when it can carry a model.
     std::string why;

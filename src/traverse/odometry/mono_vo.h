@@ -34,9 +34,25 @@
 // (a least-squares gain is meaningless while the images are misaligned);
 // at full resolution they are estimated jointly with the motion.
 //
+// The plane's tilt (optional, plane_tilt_sigma_deg > 0). The points are
+// then Xᵢ(n) = X⁰ᵢ·d/(n·X⁰ᵢ): on their reference rays and on the plane of
+// normal n at the seed plane's distance d, so the scale stays tied to the
+// known camera height. Two more columns of O, −(Xᵢ·bₖ)/d · ∂I/∂X·R Xᵢ for
+// n ← n + τ₁b₁ + τ₂b₂ (b ⟂ n), and a Gaussian prior on τ about the seed
+// plane estimate the bank and grade with the motion: a camera whose pitch
+// to the ground is off by a degree otherwise scales every step (~12 % for a
+// forward camera 1.65 m over a road, the model 9 m ahead, 1.5° off).
+//
+// Starts. The prior, else constant velocity; with neither (the first step,
+// after a failure) the best of a grid of translations along the direction
+// of travel and turns about the up axis, on the coarsest level; a step whose
+// residual is far above the recent steps' is estimated again from there.
+//
 // Re-seeding. When a vertex of the model leaves the field of view of the
-// current frame, the current frame becomes the reference: the model is put
-// back at its t0 pose relative to the camera and new observation points are
+// current frame, or before its image would be scaled by more than 1.2× at
+// the next frame if the motion goes on (a forward camera closing in on the
+// model), the current frame becomes the reference: the model is put back at
+// its t0 pose relative to the camera and new observation points are
 // selected from the current image. Motions are always ref_from_cur of the
 // camera with respect to the reference (step.reference_id).
 //
@@ -130,12 +146,22 @@ struct MonoVoOptions {
   // direction of travel (set_rover_from_camera) of up to this fraction of the
   // model's distance, compared on the coarsest level; 0: start at rest.
   double search_range = 0.2;
+  // ... and of turns about the rover's up axis of up to ± this [deg] (5 per
+  // translation; 0: translations only).
+  double search_yaw_deg = 4.0;
   // A frame whose final residual RMS exceeds this [DN], or where fewer
   // than min_visible_fraction of the points project into the image, failed.
   double max_residual_dn = 20.0;
   double min_visible_fraction = 0.5;
   // Frames with a grey-level spread below this are black [DN].
   double min_image_stddev = 2.0;
+  // > 0: the plane's tilt (bank and grade, 2 unknowns) is estimated with
+  // the motion in every step, at the seed plane's distance (so the scale
+  // stays tied to the known camera height), with a Gaussian prior of this
+  // standard deviation [deg] about the seed plane; 0: the plane is fixed.
+  // For a forward-looking camera over a road, whose pitch to the road is
+  // not known to a degree.
+  double plane_tilt_sigma_deg = 0.0;
   void Bind(OptionsBinder& binder);
   void Check() const;  // throws Error naming the option
 };
@@ -148,6 +174,7 @@ struct MonoVoStep {
   int64_t reference_id = -1;   // the frame `motion` is relative to
   bool reseeded = false;       // this frame is the new reference
   bool searched = false;       // the start was searched along the direction of travel
+  bool retried = false;        // estimated twice: the first fit's residual was far above the recent ones
   Rigid3d motion;              // ref_from_cur of the camera, when ok
   int points = 0;              // observation points used at full resolution
   int visible = 0;             // of those, projected into the current image
@@ -155,6 +182,9 @@ struct MonoVoStep {
   std::vector<int> level_iterations;  // coarse to fine
   double residual_rms_dn = 0.0;
   double gain = 1.0, offset_dn = 0.0;
+  // The estimated plane relative to the seed plane [deg]: bank about the
+  // line of sight, grade about the across axis (plane_tilt_sigma_deg > 0).
+  std::optional<Eigen::Vector2d> plane_tilt_deg;
   double ms_total = 0.0;
   nlohmann::json ToJson() const;
 };

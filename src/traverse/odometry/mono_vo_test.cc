@@ -292,6 +292,43 @@ TEST_F(MonoRendered, StartSearchAlongTheTravelDirectionReachesLargerSteps) {
   EXPECT_LT((truth.Inverse() * s1.motion).translation.norm(), 5e-4);
 }
 
+TEST_F(MonoRendered, EstimatedPlaneTiltRemovesTheBiasOfAMisknownGrade) {
+  // The seed plane at the right distance but 2° off in grade (a camera
+  // pitch known to 2°): with the plane fixed a 3 cm step is biased by about
+  // 2 % (0.7 mm); estimating the tilt with the motion finds the plane and
+  // removes most of the bias.
+  const GroundPatch exact = SeedPatch(rig);
+  const Eigen::Vector3d across = (exact.vertices[1] - exact.vertices[0]).normalized();
+  CameraPlane misknown = exact.plane;
+  misknown.normal = Eigen::AngleAxisd(2.0 * kDeg, across) * exact.plane.normal;
+  const GroundPatch seed = MakeGroundPatch(misknown, rig.camera, GroundPatchOptions{});
+  const Rigid3d truth = TrueMotion(rig, RoverAt(0.0), RoverAt(0.03));
+  const cv::Mat a = Render(RoverAt(0.0)), b = Render(RoverAt(0.03));
+
+  MonoVisualOdometry fixed(rig.camera, seed, MonoVoOptions{});
+  fixed.Process(0, a);
+  const MonoVoStep s0 = fixed.Process(1, b);
+  ASSERT_TRUE(s0.ok) << s0.reason;
+  EXPECT_FALSE(s0.plane_tilt_deg);
+  const double e0 = (truth.Inverse() * s0.motion).translation.norm();
+
+  MonoVoOptions tilt;
+  tilt.plane_tilt_sigma_deg = 5.0;
+  MonoVisualOdometry vo(rig.camera, seed, tilt);
+  vo.Process(0, a);
+  const MonoVoStep s1 = vo.Process(1, b);
+  ASSERT_TRUE(s1.ok) << s1.reason;
+  ASSERT_TRUE(s1.plane_tilt_deg);
+  const double e1 = (truth.Inverse() * s1.motion).translation.norm();
+  EXPECT_GT(e0, 4e-4) << "a 2 degree grade error biases the fixed-plane step";
+  EXPECT_LT(e1, 3e-4) << "fixed plane: " << e0;
+  EXPECT_LT(e1, 0.4 * e0);
+  // The estimate relative to the seed plane: the true plane is the seed's
+  // turned back by 2° about the across axis, a grade of +2° (no bank).
+  EXPECT_NEAR(s1.plane_tilt_deg->y(), 2.0, 0.4);
+  EXPECT_NEAR(s1.plane_tilt_deg->x(), 0.0, 0.4);
+}
+
 TEST_F(MonoRendered, ReseedsWhenTheModelLeavesTheView) {
   // 22 frames 2 cm apart along a gentle arc: the model leaves the view
   // after about 14 frames; the new reference continues the trajectory.

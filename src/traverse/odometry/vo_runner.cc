@@ -131,6 +131,9 @@ struct CameraMethod {
   std::function<Rigid3d(const Frame&)> rover_from_camera;
   std::function<int64_t()> reference_id;  // before the next step; -1: none
   std::function<CameraStep(int, const Frame&, const std::optional<Rigid3d>&)> step;  // prior: ref_from_cur
+  // Without dead reckoning, pass the last step's motion as the prior; off
+  // for a method that extrapolates (and, once lost, searches) on its own.
+  bool constant_velocity_prior = true;
 };
 
 // The frame loop shared by the camera methods: motion priors from dead
@@ -152,7 +155,7 @@ void RunCameraOdometry(const Dataset& ds, int n, const std::optional<DeadReckoni
     if (ref >= 0) {
       const Frame& fr = ds.frames[static_cast<size_t>(ref)];
       if (use_dr) rover_ref_from_cur = dr->RelativeMotion(fr.t, f.t);
-      if (!rover_ref_from_cur && last_rover_motion) {
+      if (!rover_ref_from_cur && last_rover_motion && method.constant_velocity_prior) {
         Rigid3d m;
         for (int64_t i = ref; i < k; ++i) m = m * *last_rover_motion;
         rover_ref_from_cur = m;
@@ -266,6 +269,7 @@ OdometryRun RunMono(const Dataset& ds, int n, const OdometryRunOptions& options,
   CameraMethod method;
   method.rover_from_camera = [&](const Frame& f) { return ds.RoverFromCamera(camera, f); };
   method.reference_id = [&] { return vo.reference_id(); };
+  method.constant_velocity_prior = false;
   int reseeds = 0;
   std::vector<double> points, iterations;
   method.step = [&](int k, const Frame& f, const std::optional<Rigid3d>& prior) {
