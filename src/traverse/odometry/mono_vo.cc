@@ -112,8 +112,11 @@ struct PlaneTilt {
   Eigen::Vector3d normal, b1, b2;
 };
 
+// A search estimates from this many of the grid's best starts.
+constexpr size_t kSearchStarts = 3;
+
 // A step whose residual RMS exceeds this multiple of the recent steps' is
-// estimated again from the searched start.
+// estimated again from the searched starts.
 constexpr double kRetryResidualFactor = 1.5;
 
 // The model is re-seeded before its image would be scaled by more than this
@@ -303,6 +306,8 @@ void MonoVoOptions::Bind(OptionsBinder& b) {
   b.Add("mono-search-yaw", &search_yaw_deg,
         "mono: the start search also turns about the rover's up axis by up to this angle [deg] (0: translations "
         "only)");
+  b.Add("mono-retry", &retry_outliers,
+        "mono: estimate a step again from the searched start when its residual is over 1.5x the recent steps'");
   b.Add("mono-max-residual", &max_residual_dn, "mono: a step with a larger final residual RMS failed [DN]");
   b.Add("mono-plane-tilt", &plane_tilt_sigma_deg,
         "mono: estimate the plane's bank and grade in every step, prior sigma about the seed plane [deg] (0: the "
@@ -343,8 +348,9 @@ void MonoVoOptions::Check() const {
   if (!(min_image_stddev >= 0.0)) {
     throw Error("--min-image-stddev", "", fmt::format("a non-negative spread [DN], got {}", min_image_stddev));
   }
-  if (!(plane_tilt_sigma_deg >= 0.0 && plane_tilt_sigma_deg <= 30.0)) {
-    throw Error("--mono-plane-tilt", "", fmt::format("a prior sigma of 0 to 30 deg, got {}", plane_tilt_sigma_deg));
+  if (!(plane_tilt_sigma_deg == 0.0 || (plane_tilt_sigma_deg >= 0.01 && plane_tilt_sigma_deg <= 30.0))) {
+    throw Error("--mono-plane-tilt", "",
+                fmt::format("0 (off) or a prior sigma of 0.01 to 30 deg, got {}", plane_tilt_sigma_deg));
   }
 }
 
@@ -481,12 +487,13 @@ struct MonoVisualOdometry::State {
 
   // The linear scale of the model's image at `cur_from_ref_pose` relative
   // to the reference image: the square root of the ratio of the projected
-  // quadrilateral's areas (NaN if a vertex is behind the camera).
-  double ModelImageScale(const Rigid3d& cur_from_ref_pose) const {
+  // quadrilateral's areas (NaN if a vertex is behind the camera), with the
+  // model on the plane of `normal`.
+  double ModelImageScale(const Rigid3d& cur_from_ref_pose, const Eigen::Vector3d& normal) const {
     auto area = [&](const Rigid3d& pose) {
       std::array<Eigen::Vector2d, 4> q;
       for (size_t i = 0; i < 4; ++i) {
-        const Eigen::Vector3d c = pose * seed.vertices[i];
+        const Eigen::Vector3d c = pose * TiltedVertex(seed.vertices[i], normal);
         if (!(c.z() > 1e-6)) return std::numeric_limits<double>::quiet_NaN();
         q[i] = camera.ProjectUnchecked(c);
       }
@@ -501,9 +508,9 @@ struct MonoVisualOdometry::State {
     return std::sqrt(area(cur_from_ref_pose) / area(Rigid3d()));
   }
 
-  bool VerticesInView(const Rigid3d& cur_from_ref_pose) const {
+  bool VerticesInView(const Rigid3d& cur_from_ref_pose, const Eigen::Vector3d& normal) const {
     for (const Eigen::Vector3d& v : seed.vertices) {
-      const Eigen::Vector3d c = cur_from_ref_pose * v;
+      const Eigen::Vector3d c = cur_from_ref_pose * TiltedVertex(v, normal);
       if (!(c.z() > 1e-3)) return false;
       if (!camera.InImage(camera.ProjectUnchecked(c), 1.0)) return false;
     }
@@ -599,12 +606,9 @@ struct MonoVisualOdometry::State {
       MotionObservationRow(fx, fy, X, Y, Z, 0.5f * (p.gx[i] + af * s[1]), 0.5f * (p.gy[i] + af * s[2]), J);
       int next = 6;
       if (tilted) {
-        // ∂X/∂τₖ = −X (X·bₖ)/d in the reference frame, so the row is
-        // −(X·bₖ)/d · J_ρ·(R X) with J_ρ the translation part.
-        const float rx = X - t.x(), ry = Y - t.y(), rz = Z - t.z();  // R X
-        const float jr = J[0] * rx + J[1] * ry + J[2] * rz;
-        J[next++] = -(tb1.x() * px + tb1.y() * py + tb1.z() * pz) / td * jr;
-        J[next++] = -(tb2.x() * px + tb2.y() * py + tb2.z() * pz) / td * jr;
+        PlaneTiltObservationRow(J, X - t.x(), Y - t.y(), Z - t.z(), tb1.x() * px + tb1.y() * py + tb1.z() * pz,
+                                tb2.x() * px + tb2.y() * py + tb2.z() * pz, td, J + next);
+        next += 2;
       }
       if (gain_terms) {
         // Gain about the reference mean, so gain and offset are nearly orthogonal.
@@ -644,12 +648,13 @@ struct MonoVisualOdometry::State {
     return ev;
   }
 
-  // The start among `centres` and, about each, the grid of translations
-  // along `direction` (camera frame) of up to ±search_range × the model's
-  // distance and turns about `up` of up to ±search_yaw_deg, by the robust
-  // cost on the coarsest level after photometric normalisation.
-  Rigid3d SearchStart(const std::vector<Level>& levels, const std::vector<Rigid3d>& centres,
-                      const Eigen::Vector3d& direction, const Eigen::Vector3d& up) const {
+  // The `count` best starts among `centres` and, about each, the grid of
+  // translations along `direction` (camera frame) of up to ±search_range ×
+  // the model's distance and turns about `up` of up to ±search_yaw_deg, by
+  // the robust cost on the coarsest level after photometric normalisation;
+  // no two are neighbours on the grid. Best first.
+  std::vector<Rigid3d> SearchStarts(const std::vector<Level>& levels, const std::vector<Rigid3d>& centres,
+                                    const Eigen::Vector3d& direction, const Eigen::Vector3d& up, size_t count) const {
     const int top = static_cast<int>(std::min(points.size(), levels.size())) - 1;
     const Level& lv = levels[static_cast<size_t>(top)];
     const Points& p = points[static_cast<size_t>(top)];
@@ -658,31 +663,45 @@ struct MonoVisualOdometry::State {
     const int n = 8;
     const int m = options.search_yaw_deg > 0 ? 2 : 0;
     const double yaw_step = m > 0 ? options.search_yaw_deg * M_PI / 180.0 / m : 0.0;
-    std::vector<Rigid3d> candidates;
-    for (const Rigid3d& around : centres) {
-      candidates.push_back(around);
+    struct Candidate {
+      Rigid3d pose;
+      int centre, turn, shift;  // grid position (the centre itself: turn = shift = 0)
+      double cost = std::numeric_limits<double>::infinity();
+    };
+    std::vector<Candidate> candidates;
+    for (size_t c = 0; c < centres.size(); ++c) {
+      const Rigid3d& around = centres[c];
       for (int j = -m; j <= m; ++j) {
         const Eigen::Quaterniond turn(Eigen::AngleAxisd(yaw_step * j, up));
         for (int i = -n; i <= n; ++i) {
-          candidates.push_back(
-              Rigid3d(turn * around.rotation, turn * around.translation + (range * i / n) * direction));
+          candidates.push_back({Rigid3d(turn * around.rotation, turn * around.translation + (range * i / n) * direction),
+                                static_cast<int>(c), j, i});
         }
       }
     }
     std::vector<float> abs_res;
-    Rigid3d best = centres.front();
-    double best_cost = std::numeric_limits<double>::infinity();
-    for (const Rigid3d& T : candidates) {
-      const Evaluation ev = Accumulate(lv, p, T, 1.0, 0.0, 0.0, false, nullptr, nullptr, nullptr, &abs_res);
+    for (Candidate& k : candidates) {
+      const Evaluation ev = Accumulate(lv, p, k.pose, 1.0, 0.0, 0.0, false, nullptr, nullptr, nullptr, &abs_res);
       if (ev.visible < static_cast<int>(options.min_visible_fraction * p.size()) || ev.visible < 10) continue;
       const Evaluation norm =
-          Accumulate(lv, p, T, ev.moment_gain, ev.moment_offset, 0.0, false, nullptr, nullptr, nullptr, &abs_res);
-      const double cost = RobustCost(abs_res, options.huber_k > 0 ? options.huber_k * std::max(norm.sigma, 0.5) : 0.0);
-      if (cost < best_cost) {
-        best_cost = cost;
-        best = T;
-      }
+          Accumulate(lv, p, k.pose, ev.moment_gain, ev.moment_offset, 0.0, false, nullptr, nullptr, nullptr, &abs_res);
+      k.cost = RobustCost(abs_res, options.huber_k > 0 ? options.huber_k * std::max(norm.sigma, 0.5) : 0.0);
     }
+    std::stable_sort(candidates.begin(), candidates.end(),
+                     [](const Candidate& x, const Candidate& y) { return x.cost < y.cost; });
+    std::vector<Rigid3d> best;
+    std::vector<const Candidate*> taken;
+    for (const Candidate& k : candidates) {
+      if (best.size() >= count || !std::isfinite(k.cost)) break;
+      bool neighbour = false;
+      for (const Candidate* t : taken) {
+        neighbour = neighbour || (t->centre == k.centre && std::abs(t->turn - k.turn) <= 1 && std::abs(t->shift - k.shift) <= 1);
+      }
+      if (neighbour) continue;
+      taken.push_back(&k);
+      best.push_back(k.pose);
+    }
+    if (best.empty()) best.push_back(centres.front());
     return best;
   }
 
@@ -740,6 +759,7 @@ struct MonoVisualOdometry::State {
       int it = 0;
       double prev_cost = std::numeric_limits<double>::infinity();
       double level_huber = -1.0;  // fixed per level, so costs compare
+      double level_prior = -1.0;  // the tilt prior's weight, fixed per level likewise
       double lambda = 0.0;
       Rigid3d prev_T = *T;
       double prev_a = *a, prev_b = *b;
@@ -768,14 +788,18 @@ struct MonoVisualOdometry::State {
         }
         double cost = ev.visible >= 10 ? RobustCost(abs_res, level_huber) : std::numeric_limits<double>::infinity();
         // The tilt's Gaussian prior about the seed plane, weighted as the
-        // residuals are: λ = σ_r² / σ_tilt² per unit of Σ residual².
+        // residuals are: λ = σ_r² / σ_tilt² per unit of Σ residual². (The
+        // prior's angles are the seed plane's, the step's the current
+        // normal's: the same to first order for tilts of a few degrees.)
         if (tilt && ev.visible >= 10) {
-          const double sr = std::max(ev.sigma, 0.5);
-          const double prior_weight = sr * sr / (tilt_sigma * tilt_sigma);
+          if (level_prior < 0) {
+            const double sr = std::max(ev.sigma, 0.5);
+            level_prior = sr * sr / (tilt_sigma * tilt_sigma);
+          }
           const Eigen::Vector2d tau = TiltAngles(*normal);
-          cost += 0.5 * prior_weight * tau.squaredNorm() / ev.visible;
-          H.block<2, 2>(it_tilt, it_tilt) += prior_weight * Eigen::Matrix2d::Identity();
-          g.segment<2>(it_tilt) -= prior_weight * tau;
+          cost += 0.5 * level_prior * tau.squaredNorm() / ev.visible;
+          H.block<2, 2>(it_tilt, it_tilt) += level_prior * Eigen::Matrix2d::Identity();
+          g.segment<2>(it_tilt) -= level_prior * tau;
         }
         if (cost > prev_cost * (1.0 + 1e-9) || !std::isfinite(cost)) {
           if (!std::isfinite(prev_cost)) break;  // nothing visible from the start
@@ -875,6 +899,7 @@ MonoVoStep MonoVisualOdometry::Process(int64_t id, const cv::Mat& image, const s
   if (image.empty() || image.type() != CV_8UC1) {
     step.reason = "unreadable frame";
     ++s.frames_since_good;
+    s.lost = true;
     return done();
   }
   if (image.cols != s.camera.width() || image.rows != s.camera.height()) {
@@ -885,6 +910,7 @@ MonoVoStep MonoVisualOdometry::Process(int64_t id, const cv::Mat& image, const s
   if (ImageStddev(image) < s.options.min_image_stddev) {
     step.reason = "black or featureless frame";
     ++s.frames_since_good;
+    s.lost = true;
     return done();
   }
   BuildLevels(image, s.camera, s.options.pyramid_levels, s.options.blur_sigma_px, &s.levels);
@@ -911,43 +937,61 @@ MonoVoStep MonoVisualOdometry::Process(int64_t id, const cv::Mat& image, const s
     for (int k = 0; k < s.frames_since_good; ++k) T = *s.velocity * T;
   }
   double a = s.gain, b = s.offset;
-  const Rigid3d start = T;
   // Without a prior or a motion history (the first step, or after a
-  // failure), start from the best of several translations along the
-  // direction of travel, compared on the coarsest level.
-  if (!prior && (!s.velocity || s.lost) && s.travel_direction && s.options.search_range > 0) {
+  // failure), the estimate runs from the best few starts of the search grid
+  // (translations along the direction of travel, turns about the up axis)
+  // and keeps the best fit.
+  struct Fit {
+    MonoVoStep step;
+    Rigid3d T;
+    double a = 1.0, b = 0.0;
+    Eigen::Vector3d normal;
+  };
+  const auto better = [&](const Fit& x, const Fit& y) {
+    const auto enough = [&](const MonoVoStep& st) { return st.visible >= s.options.min_visible_fraction * st.points; };
+    if (enough(x.step) != enough(y.step)) return enough(x.step);
+    return x.step.residual_rms_dn < y.step.residual_rms_dn;
+  };
+  const auto best_fit = [&](const std::vector<Rigid3d>& starts) {
+    std::optional<Fit> best;
+    int iterations = 0;
+    for (const Rigid3d& from : starts) {
+      Fit f{step, from, a, b, s.seed.plane.normal};
+      f.step.iterations = 0;
+      s.Estimate(levels, &f.T, &f.a, &f.b, &f.normal, &f.step);
+      iterations += f.step.iterations;
+      if (!best || better(f, *best)) best = std::move(f);
+    }
+    best->step.iterations = iterations;
+    return *best;
+  };
+  const bool can_search = s.travel_direction && s.options.search_range > 0;
+  std::vector<Rigid3d> starts = {T};
+  if (!prior && (!s.velocity || s.lost) && can_search) {
     // After a failure the extrapolated motion may be wrong: rest too.
     std::vector<Rigid3d> centres = {T};
     if (s.lost) centres.push_back(Rigid3d());
-    T = s.SearchStart(levels, centres, *s.travel_direction, s.up);
+    starts = s.SearchStarts(levels, centres, *s.travel_direction, s.up, kSearchStarts);
     step.searched = true;
   }
-  Eigen::Vector3d normal = s.seed.plane.normal;
-  s.Estimate(levels, &T, &a, &b, &normal, &step);
+  Fit fit = best_fit(starts);
   // A residual well above the recent steps' is a wrong basin more often
-  // than a changed scene: estimate again from the searched start and keep
+  // than a changed scene: estimate again from the searched starts and keep
   // the better fit.
-  if (!step.searched && s.typical_rms > 0.0 && step.residual_rms_dn > kRetryResidualFactor * s.typical_rms &&
-      s.travel_direction && s.options.search_range > 0) {
-    MonoVoStep again = step;
-    again.iterations = 0;
-    Rigid3d T2 = s.SearchStart(levels, {start}, *s.travel_direction, s.up);
-    double a2 = s.gain, b2 = s.offset;
-    Eigen::Vector3d normal2 = s.seed.plane.normal;
-    s.Estimate(levels, &T2, &a2, &b2, &normal2, &again);
-    again.iterations += step.iterations;
-    again.retried = true;
-    if (again.residual_rms_dn < step.residual_rms_dn) {
-      again.searched = true;
-      step = again;
-      T = T2;
-      a = a2;
-      b = b2;
-    } else {
-      step.retried = true;
-      step.iterations = again.iterations;
-    }
+  if (s.options.retry_outliers && !step.searched && can_search && s.typical_rms > 0.0 &&
+      fit.step.residual_rms_dn > kRetryResidualFactor * s.typical_rms) {
+    Fit again = best_fit(s.SearchStarts(levels, {T}, *s.travel_direction, s.up, kSearchStarts));
+    again.step.searched = true;
+    const int total = fit.step.iterations + again.step.iterations;
+    if (better(again, fit)) fit = std::move(again);
+    fit.step.retried = true;
+    fit.step.iterations = total;
   }
+  step = fit.step;
+  T = fit.T;
+  a = fit.a;
+  b = fit.b;
+  const Eigen::Vector3d normal = fit.normal;
   step.gain = a;
   step.offset_dn = b;
 
@@ -978,8 +1022,8 @@ MonoVoStep MonoVisualOdometry::Process(int64_t id, const cv::Mat& image, const s
     // would be scaled too much at the next frame if the motion goes on (a
     // forward-looking camera closing in on the model): the stored points
     // and gradients no longer describe it there.
-    const double scale = s.ModelImageScale(v * T);
-    if (!s.VerticesInView(T) || !(std::max(scale, 1.0 / scale) <= kMaxModelScaleChange)) {
+    const double scale = s.ModelImageScale(v * T, normal);
+    if (!s.VerticesInView(T, normal) || !(std::max(scale, 1.0 / scale) <= kMaxModelScaleChange)) {
       std::string why;
       if (s.Seed(levels, id, &why)) step.reseeded = true;
     }

@@ -44,9 +44,10 @@
 // forward camera 1.65 m over a road, the model 9 m ahead, 1.5° off).
 //
 // Starts. The prior, else constant velocity; with neither (the first step,
-// after a failure) the best of a grid of translations along the direction
-// of travel and turns about the up axis, on the coarsest level; a step whose
-// residual is far above the recent steps' is estimated again from there.
+// after a failure) the three best of a grid of translations along the
+// direction of travel and turns about the up axis, on the coarsest level,
+// keeping the best fit; a step whose residual is far above the recent
+// steps' is estimated again from there.
 //
 // Re-seeding. When a vertex of the model leaves the field of view of the
 // current frame, or before its image would be scaled by more than 1.2× at
@@ -149,6 +150,10 @@ struct MonoVoOptions {
   // ... and of turns about the rover's up axis of up to ± this [deg] (5 per
   // translation; 0: translations only).
   double search_yaw_deg = 4.0;
+  // A step whose residual RMS is over 1.5× the recent steps' is estimated
+  // again from the searched start, keeping the better fit (needs
+  // search_range > 0).
+  bool retry_outliers = true;
   // A frame whose final residual RMS exceeds this [DN], or where fewer
   // than min_visible_fraction of the points project into the image, failed.
   double max_residual_dn = 20.0;
@@ -173,7 +178,7 @@ struct MonoVoStep {
   std::string reason;          // why not, when !ok and !first
   int64_t reference_id = -1;   // the frame `motion` is relative to
   bool reseeded = false;       // this frame is the new reference
-  bool searched = false;       // the start was searched along the direction of travel
+  bool searched = false;       // the start came from the search grid (translations and turns)
   bool retried = false;        // estimated twice: the first fit's residual was far above the recent ones
   Rigid3d motion;              // ref_from_cur of the camera, when ok
   int points = 0;              // observation points used at full resolution
@@ -208,6 +213,20 @@ inline void MotionObservationRow(T fx, T fy, T x, T y, T z, T gx, T gy, T* row) 
   row[5] = -a * y + b * x;
 }
 
+// The plane tilt's two columns of the observation matrix. A reference point
+// X on the plane n·X = d that stays on its ray while the normal moves to
+// n + τ₁b₁ + τ₂b₂ (b ⟂ n) moves by ∂X/∂τₖ = −X (X·bₖ)/d, so with the motion
+// row's translation part J_ρ = ∂I/∂X (current camera) the columns are
+//   −(X·bₖ)/d · J_ρ·(R X),
+// for R X = `rx, ry, rz` (the point rotated into the current camera) and
+// X·bₖ = `xb1`, `xb2`.
+template <typename T>
+inline void PlaneTiltObservationRow(const T* motion_row, T rx, T ry, T rz, T xb1, T xb2, T d, T* row) {
+  const T jr = motion_row[0] * rx + motion_row[1] * ry + motion_row[2] * rz;
+  row[0] = -xb1 / d * jr;
+  row[1] = -xb2 / d * jr;
+}
+
 class MonoVisualOdometry {
  public:
   // `camera` without distortion (undistort first); `seed_patch` the t0 pose
@@ -227,7 +246,8 @@ class MonoVisualOdometry {
   void set_rover_from_camera(const Rigid3d& rover_from_camera);
 
   int64_t reference_id() const;
-  // The model as it lies in the reference camera frame.
+  // The model's seed pose: where it lies in the reference camera frame (up
+  // to the estimated tilt when plane_tilt_sigma_deg > 0).
   const GroundPatch& patch() const;
 
  private:

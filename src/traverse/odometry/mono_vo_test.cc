@@ -119,6 +119,48 @@ TEST(MonoObservationMatrix, MatchesNumericDerivativesOfTheIntensityModel) {
   }
 }
 
+TEST(MonoObservationMatrix, PlaneTiltColumnsMatchNumericDerivatives) {
+  // Points on the plane n·X = d of the reference camera, kept on their rays
+  // while the normal tilts to normalize(n + τ₁b₁ + τ₂b₂): the two columns
+  // must be the derivatives of I(π(T·X(τ))) at τ = 0.
+  const double fx = 640.0, fy = 655.0, cx = 320.0, cy = 240.0, d = 0.9;
+  auto I = [](double u, double v) { return 90.0 + 40.0 * std::sin(0.043 * u - 0.1) * std::cos(0.051 * v + 0.4); };
+  auto grad = [](double u, double v) {
+    return Eigen::Vector2d(40.0 * 0.043 * std::cos(0.043 * u - 0.1) * std::cos(0.051 * v + 0.4),
+                           -40.0 * 0.051 * std::sin(0.043 * u - 0.1) * std::sin(0.051 * v + 0.4));
+  };
+  auto project = [&](const Eigen::Vector3d& X) {
+    return Eigen::Vector2d(fx * X.x() / X.z() + cx, fy * X.y() / X.z() + cy);
+  };
+  const Eigen::Vector3d n = Eigen::Vector3d(0.1, 0.8, 0.6).normalized();
+  const Eigen::Vector3d b1 = n.cross(Eigen::Vector3d::UnitX()).normalized(), b2 = n.cross(b1);
+  Vector6d xi;
+  xi << 0.03, -0.01, 0.08, 0.015, -0.02, 0.01;
+  const Rigid3d T = ExpSE3(xi);
+  auto on_plane = [&](const Eigen::Vector3d& ray, const Eigen::Vector2d& tau) {
+    const Eigen::Vector3d m = (n + tau.x() * b1 + tau.y() * b2).normalized();
+    return Eigen::Vector3d(ray * (d / m.dot(ray)));
+  };
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> image_x(-0.3, 0.3), image_y(0.1, 0.4);
+  for (int trial = 0; trial < 50; ++trial) {
+    const Eigen::Vector3d ray(image_x(rng), image_y(rng), 1.0);
+    const Eigen::Vector3d X = on_plane(ray, Eigen::Vector2d::Zero());
+    const Eigen::Vector3d RX = T.rotation * X, Xc = RX + T.translation;
+    const Eigen::Vector2d g = grad(project(Xc).x(), project(Xc).y());
+    double motion[6], tilt[2];
+    MotionObservationRow(fx, fy, Xc.x(), Xc.y(), Xc.z(), g.x(), g.y(), motion);
+    PlaneTiltObservationRow(motion, RX.x(), RX.y(), RX.z(), X.dot(b1), X.dot(b2), d, tilt);
+    for (int k = 0; k < 2; ++k) {
+      const double h = 1e-6;
+      const Eigen::Vector2d step = k == 0 ? Eigen::Vector2d(h, 0.0) : Eigen::Vector2d(0.0, h);
+      const Eigen::Vector2d p_plus = project(T * on_plane(ray, step)), p_minus = project(T * on_plane(ray, -step));
+      const double numeric = (I(p_plus.x(), p_plus.y()) - I(p_minus.x(), p_minus.y())) / (2 * h);
+      EXPECT_NEAR(tilt[k], numeric, 1e-5 * (1.0 + std::abs(numeric))) << "trial " << trial << " tilt " << k;
+    }
+  }
+}
+
 TEST(MonoPlane, FlatGroundBelowTheSideCamera) {
   const Rig rig;
   const CameraPlane plane = PlaneFromRover(rig.rover_from_camera, 0.0);

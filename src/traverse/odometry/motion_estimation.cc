@@ -49,6 +49,7 @@ bool InverseSpd3(const Eigen::Matrix3d& s, Eigen::Matrix3d* inverse) {
   const double det = a * m00 + b * m01 + c * m02;
   if (!(a > 0.0) || !(minor2 > 0.0) || !(det > 0.0) || !std::isfinite(det)) return false;
   const double k = 1.0 / det;
+  if (!std::isfinite(k)) return false;  // det subnormal
   const double m11 = a * f - c * c, m12 = b * c - a * e;
   *inverse << m00 * k, m01 * k, m02 * k, m01 * k, m11 * k, m12 * k, m02 * k, m12 * k, minor2 * k;
   return true;

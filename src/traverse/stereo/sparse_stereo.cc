@@ -77,8 +77,10 @@ cv::Mat SampleWindow(const cv::Mat& image, double cx, double cy, int w, int h) {
 }
 
 // The strip's column sums and squares and the cross term Σ (t − t̄)·s of
-// every candidate, as saxpy rows; compiled twice (baseline and AVX2 + FMA,
-// chosen at run time) because it is the stereo matcher's inner loop.
+// every candidate, as saxpy rows; compiled twice on x86-64 (baseline and
+// AVX2 + FMA, chosen at run time) because it is the stereo matcher's inner
+// loop. The two may differ in the last bits (fused multiply-adds), so
+// scores can differ that much between machines.
 __attribute__((always_inline)) inline void StripSumsBody(const cv::Mat& strip, const cv::Mat& templ, float t_mean,
                                                          float* acc, float* col_sum, float* col_sq) {
   const int w = templ.cols, n = strip.cols - w + 1;
@@ -101,10 +103,12 @@ void StripSums(const cv::Mat& strip, const cv::Mat& templ, float t_mean, float* 
   StripSumsBody(strip, templ, t_mean, acc, col_sum, col_sq);
 }
 
+#if defined(__x86_64__)
 __attribute__((target("avx2,fma"))) void StripSumsAvx2(const cv::Mat& strip, const cv::Mat& templ, float t_mean,
                                                         float* acc, float* col_sum, float* col_sq) {
   StripSumsBody(strip, templ, t_mean, acc, col_sum, col_sq);
 }
+#endif
 
 // ZNCC of `templ` (w × w) against every w × w window of `strip` (w rows),
 // candidate k at strip columns [k, k + w): scores[k]. The window sums come
@@ -133,7 +137,11 @@ void ZnccAlongStrip(const cv::Mat& strip, const cv::Mat& templ, std::vector<floa
   acc.assign(static_cast<size_t>(n), 0.0f);
   col_sum.assign(static_cast<size_t>(strip.cols), 0.0f);
   col_sq.assign(static_cast<size_t>(strip.cols), 0.0f);
+#if defined(__x86_64__)
   static const auto sums = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") ? StripSumsAvx2 : StripSums;
+#else
+  constexpr auto sums = StripSums;
+#endif
   sums(strip, templ, static_cast<float>(t_mean), acc.data(), col_sum.data(), col_sq.data());
   double s_sum = 0.0, s_sq = 0.0;
   for (int c = 0; c < w; ++c) {
