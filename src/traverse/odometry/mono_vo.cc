@@ -508,6 +508,11 @@ struct MonoVisualOdometry::State {
     return std::sqrt(area(cur_from_ref_pose) / area(Rigid3d()));
   }
 
+  // Enough of the step's points projected into the image for its estimate to count.
+  bool EnoughVisible(const MonoVoStep& step) const {
+    return step.visible >= options.min_visible_fraction * step.points && step.visible >= options.min_points / 2;
+  }
+
   bool VerticesInView(const Rigid3d& cur_from_ref_pose, const Eigen::Vector3d& normal) const {
     for (const Eigen::Vector3d& v : seed.vertices) {
       const Eigen::Vector3d c = cur_from_ref_pose * TiltedVertex(v, normal);
@@ -948,8 +953,7 @@ MonoVoStep MonoVisualOdometry::Process(int64_t id, const cv::Mat& image, const s
     Eigen::Vector3d normal;
   };
   const auto better = [&](const Fit& x, const Fit& y) {
-    const auto enough = [&](const MonoVoStep& st) { return st.visible >= s.options.min_visible_fraction * st.points; };
-    if (enough(x.step) != enough(y.step)) return enough(x.step);
+    if (s.EnoughVisible(x.step) != s.EnoughVisible(y.step)) return s.EnoughVisible(x.step);
     return x.step.residual_rms_dn < y.step.residual_rms_dn;
   };
   const auto best_fit = [&](const std::vector<Rigid3d>& starts) {
@@ -995,8 +999,7 @@ MonoVoStep MonoVisualOdometry::Process(int64_t id, const cv::Mat& image, const s
   step.gain = a;
   step.offset_dn = b;
 
-  const bool enough_visible = step.visible >= s.options.min_visible_fraction * step.points && step.visible >= s.options.min_points / 2;
-  if (!enough_visible) {
+  if (!s.EnoughVisible(step)) {
     step.reason = fmt::format("the surface model left the view: {} of {} observation points visible", step.visible, step.points);
   } else if (!(step.residual_rms_dn <= s.options.max_residual_dn) || !std::isfinite(a) || !(a > 0.2 && a < 5.0)) {
     step.reason = fmt::format("no convergence: residual RMS {:.1f} DN (> {}), gain {:.2f}", step.residual_rms_dn,
