@@ -61,7 +61,12 @@ struct StereoVoOptions {
   FeatureOptions features;                 // per-detector settings
   BucketingOptions bucketing{.cell_width = 48, .cell_height = 48, .max_per_cell = 6};
   std::string stereo_matching = "correlation";  // correlation | descriptor
-  SparseStereoOptions correlation;          // for stereo_matching = correlation
+  // For stereo_matching = correlation: 7 × 7 windows with the disparity's
+  // row gradient estimated. The window's mean surface stands for its centre;
+  // on rough ground that offset grows with the window, and it changes
+  // between frames as the ground nears: on the simulated mock-rover
+  // traverse 11 × 11 windows drift 1.7 %, 7 × 7 0.6 % (docs/odometry.md).
+  SparseStereoOptions correlation{.window_radius = 3};
   float stereo_max_row_difference_px = 1.5f;    // for stereo_matching = descriptor
   MatchOptions stereo_descriptor_match{.max_ratio = 0.9f};
   MatchOptions temporal_match{.max_ratio = 0.8f};

@@ -208,39 +208,122 @@ Peak FindPeak(const cv::Mat& scores) {
   return p;
 }
 
+// The rows y − (h − 1)/2 … y + (h − 1)/2 of a CV_32F image interpolated
+// (bicubic, vertically only) at the sub-pixel row y, over columns
+// [first_col, first_col + cols): the vertical half of every window sampled
+// on those rows, computed once. Rows and columns outside are clamped.
+struct RowBand {
+  cv::Mat band;       // h × cols, CV_32F
+  int first_col = 0;
+};
+void InterpolateRowBand(const cv::Mat& image, double y, int h, int first_col, int cols, RowBand* out) {
+  out->band.create(h, cols, CV_32F);
+  out->first_col = first_col;
+  const double y0 = y - 0.5 * (h - 1);
+  const int iy = static_cast<int>(std::floor(y0));
+  double wy[4];
+  CubicWeights(y0 - iy, wy);
+  for (int j = 0; j < h; ++j) {
+    const float* rows[4];
+    for (int k = 0; k < 4; ++k) rows[k] = image.ptr<float>(std::clamp(iy + j - 1 + k, 0, image.rows - 1));
+    float* dst = out->band.ptr<float>(j);
+    for (int c = 0; c < cols; ++c) {
+      const int x = std::clamp(first_col + c, 0, image.cols - 1);
+      dst[c] = static_cast<float>(wy[0] * rows[0][x] + wy[1] * rows[1][x] + wy[2] * rows[2][x] + wy[3] * rows[3][x]);
+    }
+  }
+}
+
+// A w × h window centred on column cx of a row band, whose row j is shifted
+// along x by slope · (j − (h − 1) / 2): the right-image window of a surface
+// whose disparity changes by −slope per row (a slanted surface such as the
+// ground ahead). False if a row's taps leave the band.
+bool SampleShearedWindowInto(const RowBand& band, double cx, double slope, int w, cv::Mat* out) {
+  const int h = band.band.rows;
+  out->create(h, w, CV_32F);
+  const double half_w = 0.5 * (w - 1), half_h = 0.5 * (h - 1);
+  for (int j = 0; j < h; ++j) {
+    const double x0 = cx - half_w + slope * (j - half_h) - band.first_col;
+    const int ix = static_cast<int>(std::floor(x0));
+    if (ix - 1 < 0 || ix + w + 2 > band.band.cols) return false;
+    double wx[4];
+    CubicWeights(x0 - ix, wx);
+    const float* p = band.band.ptr<float>(j) + ix - 1;
+    float* dst = out->ptr<float>(j);
+    for (int c = 0; c < w; ++c) {
+      dst[c] = static_cast<float>(wx[0] * p[c] + wx[1] * p[c + 1] + wx[2] * p[c + 2] + wx[3] * p[c + 3]);
+    }
+  }
+  return true;
+}
+
 // Refines the right x of a match by Gauss–Newton on the sum of squared
 // differences of the zero-mean, unit-variance windows (1-D Lucas–Kanade):
-// removes the bias of the parabola fit towards integer disparities.
-double RefineSubpixel(const cv::Mat& right, const cv::Mat& templ, double x, double y) {
+// removes the bias of the parabola fit towards integer disparities. With
+// `estimate_slope`, the right window is also sheared (the disparity changes
+// linearly down the window, SampleShearedWindowInto) and the shear is a
+// second unknown: on slanted ground a square window's rows disagree by up to
+// a pixel, which biases the square-window estimate by a few hundredths.
+double RefineSubpixel(const cv::Mat& right, const cv::Mat& templ, double x, double y, bool estimate_slope,
+                      double* slope_out) {
   const int r = templ.cols / 2;
   cv::Scalar t_mean, t_std;
   cv::meanStdDev(templ, t_mean, t_std);
   const cv::Mat t = (templ - t_mean[0]) / std::max(t_std[0], 1e-6);
-  for (int iteration = 0; iteration < 5; ++iteration) {
+  constexpr double kMaxSlope = 0.6;  // px of disparity per row, beyond any surface seen at a grazing angle
+  constexpr int kIterations = 5;
+  double slope = 0.0;
+  *slope_out = 0.0;
+  thread_local RowBand band;
+  if (estimate_slope) {
+    // Columns the sheared windows can reach in kIterations steps of ≤ 0.5 px.
+    const int reach = static_cast<int>(std::ceil(r + 1 + kMaxSlope * r + 0.5 * kIterations)) + 2;
+    const int first = static_cast<int>(std::floor(x)) - reach;
+    InterpolateRowBand(right, y, 2 * r + 1, first, 2 * reach + 2, &band);
+  }
+  for (int iteration = 0; iteration < kIterations; ++iteration) {
     if (x - r - 1 < 0 || x + r + 1 > right.cols - 1) return x;
     // One extra column each side for central differences.
     thread_local cv::Mat wide;
-    SampleWindowInto(right, x, y, 2 * r + 3, 2 * r + 1, &wide);
+    if (estimate_slope) {
+      if (!SampleShearedWindowInto(band, x, slope, 2 * r + 3, &wide)) return x;
+    } else {
+      SampleWindowInto(right, x, y, 2 * r + 3, 2 * r + 1, &wide);
+    }
     const cv::Mat w = wide(cv::Rect(1, 0, 2 * r + 1, 2 * r + 1));
     cv::Scalar w_mean, w_std;
     cv::meanStdDev(w, w_mean, w_std);
     const double scale = 1.0 / std::max(w_std[0], 1e-6);
-    double num = 0.0, den = 0.0;
+    double gg = 0.0, ggd = 0.0, gdd = 0.0, ge = 0.0, gde = 0.0;
     for (int row = 0; row < w.rows; ++row) {
       const float* pw = wide.ptr<float>(row);
       const float* pt = t.ptr<float>(row);
+      const double dr = row - r;
       for (int col = 0; col < w.cols; ++col) {
         const double g = 0.5 * (pw[col + 2] - pw[col]) * scale;
         const double e = pt[col] - (pw[col + 1] - w_mean[0]) * scale;
-        num += g * e;
-        den += g * g;
+        gg += g * g;
+        ge += g * e;
+        ggd += g * g * dr;
+        gdd += g * g * dr * dr;
+        gde += g * e * dr;
       }
     }
-    if (den <= 0) return x;
-    const double step = std::clamp(num / den, -0.5, 0.5);
-    x += step;
-    if (std::abs(step) < 1e-4) break;
+    if (gg <= 0) return x;
+    double step_x = ge / gg, step_s = 0.0;
+    if (estimate_slope) {
+      const double det = gg * gdd - ggd * ggd;
+      if (det > 1e-6 * gg * gdd) {
+        step_x = (gdd * ge - ggd * gde) / det;
+        step_s = (gg * gde - ggd * ge) / det;
+      }
+    }
+    step_x = std::clamp(step_x, -0.5, 0.5);
+    x += step_x;
+    slope = std::clamp(slope + std::clamp(step_s, -0.2, 0.2), -kMaxSlope, kMaxSlope);
+    if (std::abs(step_x) < 1e-4 && std::abs(step_s) < 1e-4) break;
   }
+  *slope_out = slope;
   return x;
 }
 
@@ -253,6 +336,8 @@ void SparseStereoOptions::Bind(OptionsBinder& b) {
   b.Add("stereo-vertical-search", &vertical_search, "rows searched above and below the epipolar line");
   b.Add("stereo-min-correlation", &min_correlation, "minimum normalised cross-correlation of a stereo match");
   b.Add("stereo-max-lr-difference", &max_left_right_difference, "left-right consistency tolerance [px]");
+  b.Add("stereo-slope", &estimate_slope,
+        "estimate the disparity's change down the correlation window in the sub-pixel refinement (slanted ground)");
 }
 
 void SparseStereoOptions::Check() const {
@@ -328,7 +413,10 @@ std::vector<StereoCorrespondence> MatchSparseStereo(const cv::Mat& left_in, cons
       c.reject_reason = "ambiguous";
       continue;
     }
-    const double x_right = RefineSubpixel(right, templ, u - d_hi + best.index + best.offset, v + best_dy);
+    double slope = 0.0;
+    const double x_right = RefineSubpixel(right, templ, u - d_hi + best.index + best.offset, v + best_dy,
+                                          options.estimate_slope, &slope);
+    c.disparity_row_gradient = -slope;
     c.right = Eigen::Vector2d(x_right, v + best_dy);
     c.disparity = u - x_right;
     if (c.disparity < options.min_disparity || c.disparity > options.max_disparity) {

@@ -8,6 +8,10 @@
 // Rovers", IEEE RAM 2006): features are detected once, in the left image, and
 // found in the right image by correlation along the epipolar line — half the
 // feature-extraction cost of detecting in both images, and sub-pixel accurate.
+// The sub-pixel step estimates, with the disparity, its change down the
+// window (the right window sheared): ground seen at a grazing angle changes
+// disparity by ~b/h px per row, which a square window averages into errors
+// of tenths of a pixel (SparseStereo.EstimatesTheRowGradientOfGroundLikeSlant).
 //
 //   SparseStereoOptions options;             // 11×11 window, 0.5..128 px
 //   std::vector<StereoCorrespondence> m = MatchSparseStereo(left, right, points, options);
@@ -43,6 +47,12 @@ struct SparseStereoOptions {
   // Windows with an intensity standard deviation below this (DN) are skipped
   // as textureless (>= 0).
   double min_window_stddev = 2.0;
+  // Sub-pixel refinement with the right window sheared by a disparity that
+  // changes linearly down the window, the shear estimated with it. On ground
+  // seen from height h the disparity changes by ~b/h px per row (±1.2 px
+  // over 11 rows for a 24 cm baseline at 1 m), which a square window turns
+  // into errors of tenths of a pixel. false: the square window alone.
+  bool estimate_slope = true;
 
   void Bind(OptionsBinder& b);
   void Check() const;  // throws Error("--stereo-...", "", ...)
@@ -55,6 +65,9 @@ struct StereoCorrespondence {
   Eigen::Vector2d right = Eigen::Vector2d::Zero();  // same row ± vertical offset found
   double disparity = 0.0;    // left.x − right.x [px]
   double correlation = 0.0;  // ZNCC at the integer peak
+  // ∂disparity/∂v over the window [px per row], with estimate_slope (else 0):
+  // the local surface's slant, e.g. ~b/h on level ground seen from height h.
+  double disparity_row_gradient = 0.0;
 };
 
 // One result per point, in order. Images are 8-bit or float single-channel,

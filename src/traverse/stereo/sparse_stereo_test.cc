@@ -4,6 +4,7 @@
 
 #include <opencv2/imgproc.hpp>
 #include <cmath>
+#include <cstdio>
 #include <functional>
 #include <random>
 
@@ -100,9 +101,56 @@ TEST(SparseStereo, FollowsASlantedPlane) {
     sum_sq += std::pow(c.right.x() - xr, 2);
   }
   EXPECT_GT(valid, 360);
-  // Fronto-parallel windows on a slanted surface: the window shear (up to
-  // 0.9 px over 11 rows) limits the accuracy.
-  EXPECT_LT(std::sqrt(sum_sq / valid), 0.12);
+  std::printf("slanted plane: rms %.4f px\n", std::sqrt(sum_sq / valid));
+  // The row gradient (0.9 px over 11 rows) is estimated with the disparity;
+  // the column gradient (a 2 % horizontal scale) is not, and limits the
+  // accuracy. The square window alone: 0.09 px.
+  EXPECT_LT(std::sqrt(sum_sq / valid), 0.04);
+}
+
+// Level ground ahead of a stereo head: the disparity grows by ~b/h px per
+// image row (0.24 at 1 m with a 24 cm baseline), so a square window's rows
+// disagree by ±1.2 px over 11 rows. Estimating that row gradient with the
+// disparity (the right window sheared) removes the error the shear causes.
+TEST(SparseStereo, EstimatesTheRowGradientOfGroundLikeSlant) {
+  const Texture texture(7);
+  const double gradient = 0.25;
+  auto disparity = [&](double, double y) { return 20.0 + gradient * (y - 200.0); };
+  const cv::Mat left = texture.Render(640, 480, kNoShift);
+  const cv::Mat right = texture.Render(640, 480, disparity);
+  const auto pts = RandomPoints(400, 120, 620, 210, 465, 8);
+  struct Stats {
+    int valid = 0;
+    double sum = 0.0, sum_sq = 0.0, gradient_worst = 0.0;
+  };
+  auto run = [&](bool estimate_slope) {
+    SparseStereoOptions o;
+    o.estimate_slope = estimate_slope;
+    Stats s;
+    for (const StereoCorrespondence& c : MatchSparseStereo(left, right, pts, o)) {
+      if (!c.valid) continue;
+      ++s.valid;
+      // The disparity depends on the row only: the true one is d(v).
+      const double e = c.disparity - disparity(0.0, c.left.y());
+      s.sum += e;
+      s.sum_sq += e * e;
+      s.gradient_worst = std::max(s.gradient_worst, std::abs(c.disparity_row_gradient - (estimate_slope ? gradient : 0.0)));
+    }
+    return s;
+  };
+  const Stats square = run(false), sheared = run(true);
+  ASSERT_GT(square.valid, 300);
+  ASSERT_GT(sheared.valid, 300);
+  const double rms_square = std::sqrt(square.sum_sq / square.valid);
+  const double rms_sheared = std::sqrt(sheared.sum_sq / sheared.valid);
+  std::printf("row gradient %.2f: square window rms %.4f px (mean %+.4f), sheared rms %.4f px (mean %+.4f), worst gradient error %.4f\n",
+              gradient, rms_square, square.sum / square.valid, rms_sheared, sheared.sum / sheared.valid,
+              sheared.gradient_worst);
+  EXPECT_LT(rms_sheared, 0.02);
+  EXPECT_LT(std::abs(sheared.sum / sheared.valid), 0.005);
+  EXPECT_LT(rms_sheared, rms_square / 3.0);
+  EXPECT_LT(sheared.gradient_worst, 0.02);
+  EXPECT_EQ(square.gradient_worst, 0.0);  // not estimated: reported as 0
 }
 
 TEST(SparseStereo, RejectsTexturelessBorderAndOutOfRange) {
