@@ -651,7 +651,84 @@ void StereoStepOptions::Check() const {
 void StereoStepOptions::Bind(OptionsBinder& b) {
   triangulation.Bind(b);
   motion.Bind(b);
+  b.Add("fused-covariances", &fused_covariances,
+        "re-weight each point by its covariance at the fused estimate of its position, then refine again");
 }
+
+namespace {
+
+// The covariance of a point at `x` (left rectified camera frame), as its
+// triangulation from a noise-free observation of it would give; nullopt
+// when that observation is not triangulable (behind, too far, ...).
+std::optional<Eigen::Matrix3d> CovarianceAt(const RectifiedGeometry& g, const Eigen::Vector3d& x,
+                                            const TriangulationOptions& options) {
+  if (!(x.z() > 0.0)) return std::nullopt;
+  StereoObservation o;
+  o.u_left = g.fx_px * x.x() / x.z() + g.cu_px;
+  o.v_left = g.fy_px * x.y() / x.z() + g.cv_px;
+  o.u_right = o.u_left - g.fx_px * g.baseline_m / x.z();
+  o.v_right = o.v_left;
+  const TriangulatedPoint t = Triangulate(g, o, options);
+  if (!t.ok()) return std::nullopt;
+  return t.covariance;
+}
+
+// Refines `motion` once more with every inlier's covariances evaluated at
+// the fused estimate of its position (StereoStepOptions::fused_covariances).
+void RefineWithFusedCovariances(const RectifiedGeometry& g, std::span<const Eigen::Vector3d> p1,
+                                std::span<const Eigen::Matrix3d> c1, std::span<const Eigen::Vector3d> p2,
+                                std::span<const Eigen::Matrix3d> c2, const StereoStepOptions& options,
+                                StereoMotionResult* motion) {
+  const size_t n = p1.size();
+  const Rigid3d& t = motion->cam1_from_cam2;
+  const Rigid3d t_inv = t.Inverse();
+  const Eigen::Matrix3d r = t.RotationMatrix();
+  std::vector<Eigen::Matrix3d> f1(c1.begin(), c1.end()), f2(c2.begin(), c2.end());
+  for (size_t i = 0; i < n; ++i) {
+    if (!motion->inlier_mask[i]) continue;
+    // Both measurements of the point in frame 1, fused by their information.
+    Eigen::Matrix3d w1, w2;
+    if (!InverseSpd3(c1[i], &w1) || !InverseSpd3(r * c2[i] * r.transpose(), &w2)) continue;
+    const Eigen::Vector3d x = (w1 + w2).ldlt().solve(w1 * p1[i] + w2 * (t * p2[i]));
+    const std::optional<Eigen::Matrix3d> a = CovarianceAt(g, x, options.triangulation);
+    const std::optional<Eigen::Matrix3d> b = CovarianceAt(g, t_inv * x, options.triangulation);
+    if (!a || !b) continue;
+    f1[i] = *a;
+    f2[i] = *b;
+  }
+  // Gated again with these covariances: a far point can pass the gate on the
+  // spread of its own noisy triangulation although its two measurements
+  // disagree by metres; at the fused position it is precise, and rejected.
+  std::vector<bool> mask(n, false);
+  int inliers = 0;
+  for (size_t i = 0; i < n; ++i) {
+    if (!motion->inlier_mask[i]) continue;
+    const Eigen::Vector3d e = p1[i] - t * p2[i];
+    if (Mahalanobis2(e, f1[i] + r * f2[i] * r.transpose()) > motion->ransac.inlier_threshold) continue;
+    mask[i] = true;
+    ++inliers;
+  }
+  if (inliers < options.motion.min_inliers) return;  // keep the estimate with the measured covariances
+  const MlRefinementReport ml = RefineMotionMaximumLikelihood(p1, f1, p2, f2, mask, t, options.motion.refinement);
+  motion->refinement_iterations += ml.iterations;
+  if (!ml.success) return;  // keep the estimate with the measured covariances
+  motion->inlier_mask = std::move(mask);
+  motion->inliers = inliers;
+  motion->cam1_from_cam2 = ml.cam1_from_cam2;
+  motion->covariance = ml.covariance;
+  motion->final_cost = ml.final_cost;
+  motion->refinement_converged = ml.converged;
+  const Eigen::Matrix3d rr = ml.cam1_from_cam2.RotationMatrix();
+  double sq = 0.0;
+  for (size_t i = 0; i < n; ++i) {
+    if (motion->inlier_mask[i]) sq += (p1[i] - (rr * p2[i] + ml.cam1_from_cam2.translation)).squaredNorm();
+  }
+  motion->rms_error_m = std::sqrt(sq / std::max(1, motion->inliers));
+  const int dof = 3 * motion->inliers - 6;
+  motion->chi2_per_dof = dof > 0 ? motion->final_cost / dof : 0.0;
+}
+
+}  // namespace
 
 StereoStepResult EstimateStereoStep(const RectifiedGeometry& geometry, std::span<const StereoObservation> frame1,
                                     std::span<const StereoObservation> frame2, const StereoStepOptions& options) {
@@ -678,6 +755,9 @@ StereoStepResult EstimateStereoStep(const RectifiedGeometry& geometry, std::span
   step.rejected1[0] = step.rejected2[0] = 0;
   step.num_triangulated = static_cast<int>(p1.size());
   step.motion = EstimateStereoMotion(p1, c1, p2, c2, options.motion);
+  if (step.motion.success && options.fused_covariances) {
+    RefineWithFusedCovariances(geometry, p1, c1, p2, c2, options, &step.motion);
+  }
   step.match_inlier.assign(frame1.size(), false);
   std::vector<double> depths;
   for (size_t k = 0; k < step.match_index.size(); ++k) {

@@ -294,6 +294,15 @@ StereoMotionResult EstimateStereoMotion(std::span<const Eigen::Vector3d> points1
 struct StereoStepOptions {
   TriangulationOptions triangulation;
   StereoMotionOptions motion;
+  // After EstimateStereoMotion, evaluate every point's covariance again at
+  // the fused estimate of its position (the weighted mean of p₁ and C p₂ + ρ,
+  // projected into each frame) instead of at its own noisy triangulation,
+  // and refine once more over the same inliers. Covariances evaluated at the
+  // measured points correlate with their noise: a point measured too near
+  // gets too small a covariance (σ_Z ∝ Z²) and pulls the motion its way.
+  // On the true correspondences of the simulated mock-rover traverse with
+  // 0.2 px noise, that biases the pitch by 0.0009° a step; fused: 0.00003°.
+  bool fused_covariances = true;
 
   void Check() const;
   void Bind(OptionsBinder& binder);  // both

@@ -5,6 +5,7 @@
 #include <Eigen/Cholesky>
 #include <cmath>
 #include <algorithm>
+#include <cstdio>
 #include <cstdlib>
 #include <random>
 
@@ -619,6 +620,83 @@ TEST(EstimateStereoStep, FromMatchedPixelsWithMismatches) {
   const nlohmann::json summary = StereoStepSummary(step);
   EXPECT_EQ(summary["inliers"], step.motion.inliers);
   EXPECT_EQ(summary["translation_m"].size(), 3u);
+}
+
+// Ground ahead of a head 1 m up, tilted 25° down, over 25 cm steps with a
+// 1° pitch: covariances evaluated at each noisy triangulation correlate
+// with its noise (a point measured too near gets too small a covariance and
+// pulls harder), which biases the motion; evaluated at the fused position
+// of each point (StereoStepOptions::fused_covariances) they do not.
+TEST(EstimateStereoStep, FusedCovariancesRemoveTheBiasOfNoisyWeights) {
+  const double tilt = 25.0 * M_PI / 180.0;
+  const Eigen::Vector3d up(0.0, -std::cos(tilt), -std::sin(tilt)), forward(0.0, -std::sin(tilt), std::cos(tilt));
+  const Rigid3d step(ExpSO3(0.0175 * Eigen::Vector3d::UnitX()), 0.25 * forward);
+  std::mt19937_64 rng(21);
+  std::uniform_real_distribution<double> u(0.0, kWidth - 1.0), v(0.0, kHeight - 1.0);
+  Points truth1, truth2;
+  while (truth2.size() < 400) {
+    // A ground point seen by camera 2 at a random pixel, if camera 1 sees it too.
+    const Eigen::Vector3d ray((u(rng) - kDevonRig.cu_px) / kDevonRig.fx_px, (v(rng) - kDevonRig.cv_px) / kDevonRig.fy_px,
+                              1.0);
+    if (!(up.dot(ray) < -0.01)) continue;  // at or above the horizon
+    const Eigen::Vector3d p2 = (-1.0 / up.dot(ray)) * ray;
+    const Eigen::Vector3d p1 = step * p2;
+    if (p2.z() > 80.0 || !InImage(ProjectToStereo(kDevonRig, p1)) || !InImage(ProjectToStereo(kDevonRig, p2))) continue;
+    truth1.push_back(p1);
+    truth2.push_back(p2);
+  }
+  std::normal_distribution<double> noise(0.0, 0.3);
+  auto observe = [&](const Eigen::Vector3d& p) {
+    StereoObservation o = ProjectToStereo(kDevonRig, p);
+    o.u_left += noise(rng);
+    o.v_left += noise(rng);
+    o.u_right += noise(rng);
+    o.v_right = o.v_left;
+    return o;
+  };
+  StereoStepOptions measured, fused;
+  measured.triangulation.pixel_sigma_px = fused.triangulation.pixel_sigma_px = 0.3;
+  measured.fused_covariances = false;
+  fused.fused_covariances = true;
+  constexpr int kDraws = 300;
+  Eigen::Vector3d sum_measured = Eigen::Vector3d::Zero(), sum_fused = Eigen::Vector3d::Zero();
+  Eigen::Vector3d sq_fused = Eigen::Vector3d::Zero(), sum_difference = Eigen::Vector3d::Zero(),
+                  sq_difference = Eigen::Vector3d::Zero();
+  for (int draw = 0; draw < kDraws; ++draw) {
+    std::vector<StereoObservation> f1, f2;
+    for (size_t i = 0; i < truth1.size(); ++i) {
+      f1.push_back(observe(truth1[i]));
+      f2.push_back(observe(truth2[i]));
+    }
+    const StereoStepResult a = EstimateStereoStep(kDevonRig, f1, f2, measured);
+    const StereoStepResult b = EstimateStereoStep(kDevonRig, f1, f2, fused);
+    ASSERT_TRUE(a.motion.success && b.motion.success);
+    const Eigen::Vector3d ea = LogSO3(step.rotation.conjugate() * a.motion.cam1_from_cam2.rotation);
+    const Eigen::Vector3d eb = LogSO3(step.rotation.conjugate() * b.motion.cam1_from_cam2.rotation);
+    sum_measured += ea;
+    sum_fused += eb;
+    sq_fused += eb.cwiseAbs2();
+    sum_difference += ea - eb;
+    sq_difference += (ea - eb).cwiseAbs2();
+  }
+  const Eigen::Vector3d bias_measured = sum_measured / kDraws, bias_fused = sum_fused / kDraws;
+  const Eigen::Vector3d difference = sum_difference / kDraws;
+  // Standard errors of the means; the two estimates share each draw's data,
+  // so their difference is far less noisy than either.
+  const Eigen::Vector3d se_fused = (sq_fused / kDraws - bias_fused.cwiseAbs2()).cwiseSqrt() / std::sqrt(kDraws);
+  const Eigen::Vector3d se_difference =
+      (sq_difference / kDraws - difference.cwiseAbs2()).cwiseSqrt() / std::sqrt(kDraws);
+  constexpr double kMdeg = 180e3 / M_PI;
+  std::printf("pitch bias [mdeg]: measured covariances %.2f, fused %.2f (se %.2f); difference %.2f (se %.2f)\n",
+              bias_measured.x() * kMdeg, bias_fused.x() * kMdeg, se_fused.x() * kMdeg, difference.x() * kMdeg,
+              se_difference.x() * kMdeg);
+  // The pitch (about the camera's x axis, across the ground's depth
+  // gradient) carries the bias: the two estimates differ well outside the
+  // noise of their difference, towards zero, and the fused one is unbiased
+  // within the noise of its own mean.
+  EXPECT_GT(std::abs(difference.x()), 5.0 * se_difference.x());
+  EXPECT_GT(difference.x() * bias_measured.x(), 0.0);
+  EXPECT_LT(std::abs(bias_fused.x()), 2.5 * se_fused.x());
 }
 
 // ---------------------------------------------------------------------------
