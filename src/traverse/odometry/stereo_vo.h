@@ -89,7 +89,11 @@ struct StereoVoOptions {
   bool track_with_prior = true;
   int track_levels = 3;                  // pyramid levels above the base
   float track_max_fb_error_px = 0.3f;
-  int refine_window_px = 11;         // LK window side [px], odd
+  // LK window side [px], odd. As with the stereo window, the window's mean
+  // surface stands for its centre, an offset that grows with the window on
+  // rough ground: on the mock-rover traverse windows of 15, 11, 9 and 7 px
+  // drift 1.15, 0.57, 0.14 and 0.46 % (docs/odometry.md).
+  int refine_window_px = 9;
   float refine_max_shift_px = 2.0f;  // tracked point farther than this from the matched keypoint: dropped
   StereoStepOptions step;
   // A frame whose grey-level standard deviation is below this is "black"
