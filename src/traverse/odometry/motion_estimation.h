@@ -300,8 +300,10 @@ struct StereoStepOptions {
   // and refine once more over the same inliers. Covariances evaluated at the
   // measured points correlate with their noise: a point measured too near
   // gets too small a covariance (σ_Z ∝ Z²) and pulls the motion its way.
-  // On the true correspondences of the simulated mock-rover traverse with
-  // 0.2 px noise, that biases the pitch by 0.0009° a step; fused: 0.00003°.
+  // On the true correspondences of the first 99 steps of the simulated
+  // mock-rover traverse with 0.2 px noise, that biases the pitch by 0.0009°
+  // a step; fused: 0.00003°. Inliers whose two measurements disagree under
+  // the fused covariances are dropped (far points with a near twin).
   bool fused_covariances = true;
 
   void Check() const;

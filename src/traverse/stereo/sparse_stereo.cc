@@ -263,7 +263,8 @@ bool SampleShearedWindowInto(const RowBand& band, double cx, double slope, int w
 // `estimate_slope`, the right window is also sheared (the disparity changes
 // linearly down the window, SampleShearedWindowInto) and the shear is a
 // second unknown: on slanted ground a square window's rows disagree by up to
-// a pixel, which biases the square-window estimate by a few hundredths.
+// a pixel, which costs the square-window estimate tenths of a pixel. The
+// estimated shear is returned in `slope_out` (0 without estimate_slope).
 double RefineSubpixel(const cv::Mat& right, const cv::Mat& templ, double x, double y, bool estimate_slope,
                       double* slope_out) {
   const int r = templ.cols / 2;
@@ -321,9 +322,9 @@ double RefineSubpixel(const cv::Mat& right, const cv::Mat& templ, double x, doub
     step_x = std::clamp(step_x, -0.5, 0.5);
     x += step_x;
     slope = std::clamp(slope + std::clamp(step_s, -0.2, 0.2), -kMaxSlope, kMaxSlope);
+    *slope_out = slope;
     if (std::abs(step_x) < 1e-4 && std::abs(step_s) < 1e-4) break;
   }
-  *slope_out = slope;
   return x;
 }
 
