@@ -692,9 +692,10 @@ TEST(EstimateStereoStep, FusedCovariancesRemoveTheBiasOfNoisyWeights) {
               se_difference.x() * kMdeg);
   // The pitch (about the camera's x axis, across the ground's depth
   // gradient) carries the bias: the two estimates differ well outside the
-  // noise of their difference, towards zero, and the fused one is unbiased
-  // within the noise of its own mean.
-  EXPECT_GT(std::abs(difference.x()), 5.0 * se_difference.x());
+  // noise of their difference (about 5-7 standard errors here; 3 would occur
+  // by chance once in a thousand runs), towards zero, and the fused one is
+  // unbiased within the noise of its own mean.
+  EXPECT_GT(std::abs(difference.x()), 3.0 * se_difference.x());
   EXPECT_GT(difference.x() * bias_measured.x(), 0.0);
   EXPECT_LT(std::abs(bias_fused.x()), 2.5 * se_fused.x());
 }
