@@ -546,6 +546,30 @@ void StereoMotionOptions::Bind(OptionsBinder& b) {
   b.Add("min-inliers", &min_inliers, "VO: fewest inliers for a step's motion to count as found");
 }
 
+namespace {
+
+// Takes a refinement's estimate over `mask` into `result`, with the fit
+// statistics of the inliers (RMS residual, χ² per degree of freedom).
+void AdoptRefinement(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Vector3d> p2,
+                     const MlRefinementReport& ml, std::vector<bool> mask, StereoMotionResult* result) {
+  result->cam1_from_cam2 = ml.cam1_from_cam2;
+  result->covariance = ml.covariance;
+  result->inlier_mask = std::move(mask);
+  result->inliers = CountTrue(result->inlier_mask);
+  result->final_cost = ml.final_cost;
+  result->refinement_converged = ml.converged;
+  const Eigen::Matrix3d r = ml.cam1_from_cam2.RotationMatrix();
+  double sq = 0.0;
+  for (size_t i = 0; i < p1.size(); ++i) {
+    if (result->inlier_mask[i]) sq += (p1[i] - (r * p2[i] + ml.cam1_from_cam2.translation)).squaredNorm();
+  }
+  result->rms_error_m = std::sqrt(sq / std::max(1, result->inliers));
+  const int dof = 3 * result->inliers - 6;
+  result->chi2_per_dof = dof > 0 ? result->final_cost / dof : 0.0;
+}
+
+}  // namespace
+
 StereoMotionResult EstimateStereoMotion(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matrix3d> c1,
                                         std::span<const Eigen::Vector3d> p2, std::span<const Eigen::Matrix3d> c2,
                                         const StereoMotionOptions& options) {
@@ -624,20 +648,7 @@ StereoMotionResult EstimateStereoMotion(std::span<const Eigen::Vector3d> p1, std
   }
 
   result.success = true;
-  result.cam1_from_cam2 = t;
-  result.covariance = ml.covariance;
-  result.inlier_mask = mask;
-  result.inliers = CountTrue(mask);
-  result.final_cost = ml.final_cost;
-  result.refinement_converged = ml.converged;
-  const Eigen::Matrix3d r = t.RotationMatrix();
-  double sq = 0.0;
-  for (size_t i = 0; i < n; ++i) {
-    if (mask[i]) sq += (p1[i] - (r * p2[i] + t.translation)).squaredNorm();
-  }
-  result.rms_error_m = std::sqrt(sq / std::max(1, result.inliers));
-  const int dof = 3 * result.inliers - 6;
-  result.chi2_per_dof = dof > 0 ? result.final_cost / dof : 0.0;
+  AdoptRefinement(p1, p2, ml, std::move(mask), &result);  // ml.cam1_from_cam2 == t
   return result;
 }
 
@@ -663,12 +674,7 @@ namespace {
 std::optional<Eigen::Matrix3d> CovarianceAt(const RectifiedGeometry& g, const Eigen::Vector3d& x,
                                             const TriangulationOptions& options) {
   if (!(x.z() > 0.0)) return std::nullopt;
-  StereoObservation o;
-  o.u_left = g.fx_px * x.x() / x.z() + g.cu_px;
-  o.v_left = g.fy_px * x.y() / x.z() + g.cv_px;
-  o.u_right = o.u_left - g.fx_px * g.baseline_m / x.z();
-  o.v_right = o.v_left;
-  const TriangulatedPoint t = Triangulate(g, o, options);
+  const TriangulatedPoint t = Triangulate(g, ProjectToStereo(g, x), options);
   if (!t.ok()) return std::nullopt;
   return t.covariance;
 }
@@ -712,20 +718,7 @@ void RefineWithFusedCovariances(const RectifiedGeometry& g, std::span<const Eige
   const MlRefinementReport ml = RefineMotionMaximumLikelihood(p1, f1, p2, f2, mask, t, options.motion.refinement);
   motion->refinement_iterations += ml.iterations;
   if (!ml.success) return;  // keep the estimate with the measured covariances
-  motion->inlier_mask = std::move(mask);
-  motion->inliers = inliers;
-  motion->cam1_from_cam2 = ml.cam1_from_cam2;
-  motion->covariance = ml.covariance;
-  motion->final_cost = ml.final_cost;
-  motion->refinement_converged = ml.converged;
-  const Eigen::Matrix3d rr = ml.cam1_from_cam2.RotationMatrix();
-  double sq = 0.0;
-  for (size_t i = 0; i < n; ++i) {
-    if (motion->inlier_mask[i]) sq += (p1[i] - (rr * p2[i] + ml.cam1_from_cam2.translation)).squaredNorm();
-  }
-  motion->rms_error_m = std::sqrt(sq / std::max(1, motion->inliers));
-  const int dof = 3 * motion->inliers - 6;
-  motion->chi2_per_dof = dof > 0 ? motion->final_cost / dof : 0.0;
+  AdoptRefinement(p1, p2, ml, std::move(mask), motion);
 }
 
 }  // namespace
