@@ -6,6 +6,7 @@ add_executable(traverse_e2e_test
   cli_mono_odometry_test.cc
   cli_odometry_test.cc
   cli_support.cc
+  synthetic_drift.cc
 )
 target_link_libraries(traverse_e2e_test PRIVATE traverse traverse_test_support GTest::gtest_main)
 target_compile_definitions(traverse_e2e_test PRIVATE TRAVERSE_CLI="$<TARGET_FILE:traverse_cli>")

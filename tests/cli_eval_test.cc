@@ -10,7 +10,7 @@
 #include "test_support.h"
 #include "traverse/geometry/se3.h"
 #include "traverse/io/trajectory_io.h"
-#include "traverse/odometry/synthetic_drift.h"
+#include "synthetic_drift.h"
 
 namespace traverse {
 namespace {

@@ -5,7 +5,6 @@ traverse_module(odometry
     mono_vo.cc
     motion_estimation.cc
     stereo_vo.cc
-    synthetic_drift.cc
     vo_runner.cc
   DEPS
     traverse_stereo opencv_video

@@ -1,5 +1,5 @@
 // A synthetic odometry error model applied to a ground-truth trajectory, for
-// demonstrations and for testing evaluation against known answers.
+// testing evaluation against known answers (tests/cli_eval_test.cc).
 //
 // Each relative motion between consecutive poses (body frame) is corrupted:
 // its translation is scaled by (1 + scale_error), a heading (yaw about body z)

@@ -1,4 +1,4 @@
-#include "traverse/odometry/synthetic_drift.h"
+#include "synthetic_drift.h"
 
 #include <cmath>
 #include <random>
