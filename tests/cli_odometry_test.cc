@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <numbers>
 #include <stdexcept>
 #include <nlohmann/json.hpp>
 
@@ -15,6 +16,8 @@
 #include "traverse/io/dataset.h"
 #include "traverse/io/json_file.h"
 #include "traverse/io/trajectory_io.h"
+#include "traverse/odometry/devon_odometry.h"
+#include "traverse/odometry/vo_runner.h"
 #include "traverse/util/text.h"
 
 namespace traverse {
@@ -25,6 +28,23 @@ using testing::WriteText;
 namespace fs = std::filesystem;
 
 nlohmann::json ReadJson(const fs::path& p) { return nlohmann::json::parse(ReadFileBytes(p)); }
+
+// A report without what differs between two runs of the same input: the
+// timings, and the command line's option record.
+nlohmann::json WithoutTimings(nlohmann::json j) {
+  if (j.is_object()) {
+    j.erase("ms");
+    j.erase("mean_ms_per_frame");
+    for (auto& [key, value] : j.items()) value = WithoutTimings(value);
+  } else if (j.is_array()) {
+    for (auto& value : j) value = WithoutTimings(value);
+  }
+  return j;
+}
+nlohmann::json Comparable(nlohmann::json j) {
+  j["settings"].erase("options");
+  return WithoutTimings(std::move(j));
+}
 
 // One simulated `tiny` traverse (3 m, 13 stereo pairs at 320x240, wheels,
 // IMU, ground truth) shared by the tests of this file.
@@ -87,6 +107,56 @@ TEST_F(CliOdometry, StereoVoFollowsTheGroundTruth) {
   EXPECT_NEAR(nlohmann::json::parse(e.out)["final_error_pct"].get<double>(), s["final_error_pct"].get<double>(), 1e-6);  // TUM files keep 9 digits
 }
 
+// odometry.json is the typed report's ToJson: the command writes what
+// RunOdometry returns, with every key docs/odometry.md lists, and the
+// records agree with the trajectory and the summary.
+TEST_F(CliOdometry, OdometryJsonIsTheTypedReport) {
+  const fs::path ws = dir_->path() / "ws-report";
+  const auto r = RunCli({"odometry", Sim().string(), "--out", ws.string(), "--quiet"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json file = ReadJson(ws / "odometry.json");
+  const OdometryReport report = RunOdometry(ReadDataset(Sim()), OdometryRunOptions{});
+  EXPECT_EQ(Comparable(file), Comparable(report.ToJson()));
+  EXPECT_TRUE(file["settings"]["options"].contains("prior-radius"));
+
+  for (const char* key : {"method", "dataset", "frames", "stereo"}) EXPECT_TRUE(file["settings"].contains(key)) << key;
+  for (const char* key : {"features", "stereo_matching", "rectified_input", "focal_px", "baseline_m", "prior"}) {
+    EXPECT_TRUE(file["settings"]["stereo"].contains(key)) << key;
+  }
+  for (const char* key : {"method", "status", "frames", "failed_steps", "distance_m", "mean_ms_per_frame",
+                          "fallbacks", "final_error_pct", "ate_rmse_m"}) {
+    EXPECT_TRUE(file["summary"].contains(key)) << key;
+  }
+  EXPECT_TRUE(file.contains("eval"));
+  ASSERT_EQ(report.frames.size(), 13u);
+  ASSERT_EQ(report.trajectory.size(), 13u);
+  for (size_t k = 0; k < report.frames.size(); ++k) {
+    const FrameRecord& f = report.frames[k];
+    const nlohmann::json& jf = file["frames"][k];
+    for (const char* key : {"index", "t", "pose", "vo"}) EXPECT_TRUE(jf.contains(key)) << k << " " << key;
+    for (const char* key : {"ok", "features", "stereo_points", "temporal_matches", "tracked", "inliers", "ms"}) {
+      EXPECT_TRUE(jf["vo"].contains(key)) << k << " " << key;
+    }
+    EXPECT_EQ(f.world_from_rover.translation, report.trajectory[k].pose.translation);
+    EXPECT_EQ(f.status, k == 0 ? FrameStatus::kOrigin : FrameStatus::kEstimated) << k;
+    ASSERT_TRUE(f.stereo.has_value());
+    if (k > 0) {
+      // The step covariance, taken to the rover frame, is a covariance.
+      ASSERT_TRUE(f.step_covariance.has_value()) << k;
+      EXPECT_GT(f.step_covariance->ldlt().vectorD().minCoeff(), 0.0) << k;
+      EXPECT_EQ(f.reference_index, static_cast<int64_t>(k - 1));
+    }
+  }
+  EXPECT_EQ(report.summary.status, OdometryStatus::kAllStepsEstimated);
+  EXPECT_EQ(file["summary"]["status"], "all_steps_estimated");
+  ASSERT_TRUE(report.summary.eval.has_value());
+  EXPECT_EQ(report.summary.eval->final_error_pct, file["summary"]["final_error_pct"].get<double>());
+  // The KITTI export is the left camera's poses: the first is the identity.
+  const std::vector<Rigid3d> cams = CameraPoses(report);
+  ASSERT_EQ(cams.size(), 13u);
+  EXPECT_LT(cams.front().translation.norm(), 1e-12);
+}
+
 TEST_F(CliOdometry, DeadReckoningFromWheelsAndGyro) {
   const fs::path ws = dir_->path() / "ws-dr";
   const auto r = RunCli({"odometry", Sim().string(), "--method", "deadreckoning", "--out", ws.string(), "--quiet"});
@@ -113,6 +183,7 @@ TEST_F(CliOdometry, CorruptBlackAndDuplicatedFramesAreFlaggedFallbacks) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json j = ReadJson(ws / "odometry.json");
   EXPECT_EQ(j["summary"]["failed_steps"], 3);
+  EXPECT_EQ(j["summary"]["status"], "some_steps_fell_back");
   EXPECT_EQ(j["frames"][4]["fallback"], "deadreckoning");
   EXPECT_NE(j["frames"][4]["reason"].get<std::string>().find("unreadable"), std::string::npos);
   EXPECT_EQ(j["frames"][7]["fallback"], "deadreckoning");
@@ -179,6 +250,23 @@ TEST(CliOdometryDevon, RealMatchesGiveAPlausibleForwardTraverse) {
   EXPECT_GT(s["final_position_m"][0].get<double>(), 0.9 * d);
   EXPECT_LT(std::abs(s["heading_change_deg"].get<double>()), 30.0);
   for (size_t k = 1; k < j["frames"].size(); ++k) EXPECT_GE(j["frames"][k]["inlier_ratio"].get<double>(), 2.0 / 3.0) << k;
+  // The file is the typed report's ToJson, and the KITTI export its camera poses.
+  const OdometryReport report = RunDevonOdometry(ReadDevonSequence(testing::DataDir() / "devon_island"), {});
+  EXPECT_EQ(Comparable(j), Comparable(report.ToJson()));
+  for (const char* key : {"input", "focal_px", "baseline_m", "camera_pitch_deg"}) {
+    EXPECT_TRUE(j["settings"].contains(key)) << key;
+  }
+  ASSERT_EQ(report.frames.size(), 101u);
+  for (size_t k = 1; k < report.frames.size(); ++k) {
+    EXPECT_EQ(report.frames[k].status, FrameStatus::kEstimated) << k;
+    ASSERT_TRUE(report.frames[k].matches.has_value()) << k;
+    ASSERT_TRUE(report.frames[k].step_covariance.has_value()) << k;
+  }
+  // Camera k's pose from the rover's: the levelled mounting undone.
+  const std::vector<Rigid3d> cams = CameraPoses(report);
+  const Rigid3d rover_from_cam = DevonRoverFromCamera(report.settings.devon->camera_pitch_deg * std::numbers::pi / 180.0);
+  const Rigid3d expected = rover_from_cam.Inverse() * report.trajectory.back().pose * rover_from_cam;
+  EXPECT_LT((cams.back().translation - expected.translation).norm(), 1e-9);
 }
 
 TEST(CliOdometryDevon, AnEmptyMatchFileIsOneLineAndExitTwo) {

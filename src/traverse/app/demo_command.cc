@@ -16,6 +16,7 @@
 #include "traverse/io/devon.h"
 #include "traverse/io/json_file.h"
 #include "traverse/io/trajectory_io.h"
+#include "traverse/odometry/devon_odometry.h"
 #include "traverse/odometry/metrics.h"
 #include "traverse/odometry/vo_runner.h"
 #include "traverse/sim/simulate.h"
@@ -63,12 +64,12 @@ int RunDemo(int argc, char** argv) {
 
     // 2. Odometry: stereo VO and dead reckoning.
     OdometryRunOptions vo_options;
-    const OdometryRun vo = RunOdometry(dataset, vo_options);
+    const OdometryReport vo = RunOdometry(dataset, vo_options);
     WriteTumTrajectory(ws / "trajectory.tum", vo.trajectory);
-    WriteJsonFile(ws / "odometry.json", vo.report);
+    WriteJsonFile(ws / "odometry.json", vo.ToJson());
     OdometryRunOptions dr_options;
     dr_options.method = "deadreckoning";
-    const OdometryRun dr = RunOdometry(dataset, dr_options);
+    const OdometryReport dr = RunOdometry(dataset, dr_options);
     WriteTumTrajectory(ws / "deadreckoning.tum", dr.trajectory);
 
     // 3. Evaluation against the simulator's ground truth.
@@ -80,29 +81,31 @@ int RunDemo(int argc, char** argv) {
     nlohmann::json summary = {{"simulation", sim_summary.ToJson()},
                               {"stereo_vo", vo_eval.ToJson()},
                               {"deadreckoning", dr_eval.ToJson()},
-                              {"stereo_vo_mean_ms_per_frame", vo.mean_ms_per_frame},
-                              {"stereo_vo_failed_steps", vo.failed_steps}};
+                              {"stereo_vo_mean_ms_per_frame", vo.summary.mean_ms_per_frame},
+                              {"stereo_vo_failed_steps", vo.summary.failed_steps}};
 
     std::cout << fmt::format("Traverse demo: '{}' ({} stereo pairs over {:.1f} m, {:.0f} ms per rendered image)\n\n",
                              scenario.name, sim_summary.frames, sim_summary.distance_m,
                              sim_summary.render_ms_per_image)
               << "Stereo visual odometry (SURF, correlation stereo, RANSAC + maximum-likelihood motion), "
-              << fmt::format("{:.1f} ms per frame, {} failed steps:\n", vo.mean_ms_per_frame, vo.failed_steps)
+              << fmt::format("{:.1f} ms per frame, {} failed steps:\n", vo.summary.mean_ms_per_frame,
+                             vo.summary.failed_steps)
               << FormatTable(vo_eval) << "\nWheel odometry + gyro heading (dead reckoning):\n"
               << FormatTable(dr_eval);
 
     // 4. The real Devon Island traverse, from its match files.
     const std::filesystem::path devon = std::filesystem::path(data_dir) / "devon_island";
     if (LooksLikeDevonSequence(devon)) {
-      const OdometryRun real = RunDevonOdometry(ReadDevonSequence(devon), StereoStepOptions{});
+      const OdometryReport real = RunDevonOdometry(ReadDevonSequence(devon), StereoStepOptions{});
       std::filesystem::create_directories(ws / "devon");
       WriteTumTrajectory(ws / "devon" / "trajectory.tum", real.trajectory);
-      WriteJsonFile(ws / "devon" / "odometry.json", real.report);
-      summary["devon"] = real.report["summary"];
+      const nlohmann::json real_json = real.ToJson();
+      WriteJsonFile(ws / "devon" / "odometry.json", real_json);
+      summary["devon"] = real_json["summary"];
       std::cout << fmt::format("\nReal Devon Island matches: {} frames, {:.2f} m travelled, heading change {:.1f} deg, "
                                "{} failed steps\n",
-                               real.frames, real.distance_m, real.report["summary"]["heading_change_deg"].get<double>(),
-                               real.failed_steps);
+                               real.summary.frames, real.summary.distance_m, real.summary.heading_change_deg.value_or(0.0),
+                               real.summary.failed_steps);
     } else {
       std::cout << "\n(Real Devon Island matches not found under " << data_dir << "; skipped.)\n";
     }

@@ -1,9 +1,12 @@
 traverse_module(odometry
   SRCS
     dead_reckoning.cc
+    devon_odometry.cc
+    image_source.cc
     metrics.cc
     mono_vo.cc
     motion_estimation.cc
+    odometry_report.cc
     stereo_vo.cc
     vo_runner.cc
   DEPS

@@ -1,9 +1,15 @@
-// Odometry over a whole dataset: what `traverse odometry` runs.
+// Odometry over a whole dataset: what `traverse odometry` runs. The runner
+// is the controller: it decodes and rectifies the images (image_source.h),
+// gives each estimator its motion prior, composes the steps into the
+// trajectory, carries failed steps by a flagged fallback, evaluates against
+// the dataset's ground truth, and returns the typed OdometryReport
+// (odometry_report.h). The estimators (stereo_vo.h, mono_vo.h,
+// dead_reckoning.h) know nothing of datasets or files.
 //
 //   OdometryRunOptions options;  options.method = "stereo";
-//   OdometryRun run = RunOdometry(ReadDataset(dir), options);
-//   WriteTumTrajectory(ws / "trajectory.tum", run.trajectory);  // world_from_rover, F0
-//   WriteJsonFile(ws / "odometry.json", run.report);
+//   OdometryReport report = RunOdometry(ReadDataset(dir), options);
+//   WriteTumTrajectory(ws / "trajectory.tum", report.trajectory);  // world_from_rover, F0
+//   WriteJsonFile(ws / "odometry.json", report.ToJson());
 //
 // Methods
 // - stereo: StereoVisualOdometry (stereo_vo.h) on the dataset's stereo pair,
@@ -23,23 +29,20 @@
 // Fallback. A VO step that fails (too few inliers, black, duplicated or
 // unreadable frame, ...) is replaced by the dead-reckoning motion over that
 // frame interval, or, without wheels, by the previous motion (constant
-// velocity); the frame is flagged in the report ("fallback") with the
-// reason, and `failed_steps` counts them. A missing image file or an
-// unusable calibration is bad input (traverse::Error), not a fallback.
+// velocity); the frame's record has status kFallback, the fallback used and
+// the reason, and summary.failed_steps counts them. A missing image file or
+// an unusable calibration is bad input (traverse::Error), not a fallback.
 //
 // Devon Island match files (io/devon.h) have no images: RunDevonOdometry
-// estimates each step from the precomputed matches (motion_estimation.h).
+// (devon_odometry.h) estimates each step from the precomputed matches.
 #pragma once
 
 #include <functional>
 #include <string>
 
-#include <nlohmann/json.hpp>
-
-#include "traverse/geometry/trajectory.h"
 #include "traverse/io/dataset.h"
-#include "traverse/io/devon.h"
 #include "traverse/odometry/mono_vo.h"
+#include "traverse/odometry/odometry_report.h"
 #include "traverse/odometry/stereo_vo.h"
 
 namespace traverse {
@@ -66,26 +69,15 @@ struct OdometryRunOptions {
   void Check() const;  // throws Error naming the option
 };
 
-struct OdometryRun {
-  Trajectory trajectory;  // world_from_rover at every processed frame; F0 = the first frame's rover
-  nlohmann::json report;  // the content of odometry.json
-  int frames = 0;
-  int failed_steps = 0;
-  double distance_m = 0.0;
-  double mean_ms_per_frame = 0.0;
-};
-
 // Called after each frame with (frames done, frames total).
 using OdometryProgress = std::function<void(int, int)>;
 
 // Throws Error for bad input (no stereo pair, zero baseline, missing images,
 // no wheels for deadreckoning).
-OdometryRun RunOdometry(const Dataset& dataset, const OdometryRunOptions& options,
-                        const OdometryProgress& progress = {});
+OdometryReport RunOdometry(const Dataset& dataset, const OdometryRunOptions& options,
+                           const OdometryProgress& progress = {});
 
-// Step-by-step estimation from the Devon Island match files. Rover frame =
-// the rectified left camera (the files carry no mounting); the trajectory is
-// written with the first frame at t = 0 and frame k at t = k.
-OdometryRun RunDevonOdometry(const DevonSequence& sequence, const StereoStepOptions& options);
+// The frames RunOdometry processes: all, or the first options.max_frames.
+int FramesToProcess(const Dataset& dataset, const OdometryRunOptions& options);
 
 }  // namespace traverse

@@ -1,0 +1,80 @@
+// The images of a dataset as the VO estimators need them: decoded to 8-bit
+// grey, and rectified (stereo) or undistorted (mono) with OpenCV. These are
+// the runner's jobs (vo_runner.h), kept apart from the estimators
+// (stereo_vo.h, mono_vo.h), which see only ideal images and geometry.
+//
+//   StereoImageSource source(dataset);                 // throws Error for an unusable rig
+//   StereoVisualOdometry vo(source.geometry(), options);
+//   StereoImages pair = source.Decode(dataset.frames[k]);
+//   source.Rectify(&pair);                             // no-op for an already rectified rig
+//   vo.Process(k, pair.left, pair.right);
+//
+// An undecodable image yields an empty cv::Mat (the step then fails and is
+// flagged); a missing image file is bad input (CheckImagesExist).
+#pragma once
+
+#include <filesystem>
+#include <optional>
+
+#include <Eigen/Core>
+#include <opencv2/core/mat.hpp>
+
+#include "traverse/camera/pinhole.h"
+#include "traverse/camera/stereo_rig.h"
+#include "traverse/geometry/rigid3.h"
+#include "traverse/io/dataset.h"
+#include "traverse/stereo/triangulation.h"
+
+namespace traverse {
+
+// The image at `path` as 8-bit grey (colour converted, 16-bit scaled by
+// 1/257); empty when it cannot be decoded or has another type.
+cv::Mat ReadGreyImage(const std::filesystem::path& path);
+
+// Throws Error naming frames.csv or the file when one of the first `frames`
+// frames lacks an image path or its image file (the right one too when `stereo`).
+void CheckImagesExist(const Dataset& dataset, int frames, bool stereo);
+
+struct StereoImages {
+  cv::Mat left, right;  // 8-bit grey; empty when undecodable
+};
+
+// The dataset's stereo pair, rectified when it is not already.
+class StereoImageSource {
+ public:
+  // Throws Error for a dataset without a stereo pair, cameras split between
+  // mast and body, or a zero baseline.
+  explicit StereoImageSource(const Dataset& dataset);
+
+  const RectifiedGeometry& geometry() const { return geometry_; }
+  // True when the rig needs no resampling (ideal pinholes, row-aligned).
+  bool rectified_input() const { return !rectification_.has_value(); }
+  // The raw left camera's frame from the rectified left camera's.
+  Rigid3d left_from_rect() const;
+
+  StereoImages Decode(const Frame& frame) const;
+  // Resamples a decoded pair into the rectified one; pairs with an
+  // undecodable image and already rectified rigs are left as they are.
+  void Rectify(StereoImages* images) const;
+
+ private:
+  const Dataset* dataset_;
+  RectifiedGeometry geometry_;
+  std::optional<RectifiedStereo> rectification_;
+  Eigen::Matrix3d rect_from_left_ = Eigen::Matrix3d::Identity();
+};
+
+// One camera's images, undistorted onto the ideal pinhole of the same K.
+class MonoImageSource {
+ public:
+  explicit MonoImageSource(const PinholeCamera& camera);
+  const PinholeCamera& ideal() const { return ideal_; }
+  // Decodes and undistorts; empty when undecodable.
+  cv::Mat Read(const std::filesystem::path& path) const;
+
+ private:
+  PinholeCamera ideal_;
+  cv::Mat map1_, map2_;  // empty without distortion
+};
+
+}  // namespace traverse
