@@ -6,6 +6,7 @@
 #include <benchmark/benchmark.h>
 
 #include <cmath>
+#include <numbers>
 #include <random>
 #include <vector>
 
@@ -34,8 +35,8 @@ CahvorCamera Navcam() {
 
 // Hazcam-like equidistant fisheye (136° horizontal, 98° at the corners), as in camera_test.cc.
 CahvorCamera FisheyeCahvore() {
-  const double c = std::cos(40.0 * M_PI / 180.0);
-  const double s = std::sin(40.0 * M_PI / 180.0);
+  const double c = std::cos(40.0 * std::numbers::pi / 180.0);
+  const double s = std::sin(40.0 * std::numbers::pi / 180.0);
   Eigen::Matrix3d rover_from_camera;
   rover_from_camera << 0.0, -s, c, 1.0, 0.0, 0.0, 0.0, c, s;
   CahvorParams p = CahvFromPinhole(PinholeCamera(480.0, 480.0, 511.5, 511.5, 1024, 1024),

@@ -11,6 +11,7 @@
 
 #include <cmath>
 #include <memory>
+#include <numbers>
 #include <random>
 
 #include "traverse/sim/render.h"
@@ -21,12 +22,12 @@ namespace {
 
 PinholeCamera DevonCamera(int width) {
   const int height = width * 3 / 4;
-  const double f = (width / 2.0) / std::tan(35.0 * M_PI / 180.0);
+  const double f = (width / 2.0) / std::tan(35.0 * std::numbers::pi / 180.0);
   return PinholeCamera(f, f, (width - 1) / 2.0, (height - 1) / 2.0, width, height);
 }
 
 Rigid3d CameraPose(const Surface& s, double x, double y) {
-  const double pitch = 20.0 * M_PI / 180.0, c = std::cos(pitch), sn = std::sin(pitch);
+  const double pitch = 20.0 * std::numbers::pi / 180.0, c = std::cos(pitch), sn = std::sin(pitch);
   Eigen::Matrix3d r;
   r.col(0) = Eigen::Vector3d(0, -1, 0);
   r.col(1) = Eigen::Vector3d(-sn, 0, -c);
@@ -71,7 +72,7 @@ void BM_IntersectRay(benchmark::State& state) {
   std::uniform_real_distribution<double> el(-47.7, -0.5), az(-35.0, 35.0);  // the camera's ground rays
   std::vector<Eigen::Vector3d> dirs(4096);
   for (Eigen::Vector3d& d : dirs) {
-    const double e = el(rng) * M_PI / 180, a = az(rng) * M_PI / 180;
+    const double e = el(rng) * std::numbers::pi / 180, a = az(rng) * std::numbers::pi / 180;
     d = {std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e)};
   }
   for (const Eigen::Vector3d& d : dirs) terrain.IntersectRay(origin, d, 2000.0);  // warm the cache

@@ -5,6 +5,7 @@
 // with a forward camera; bad calibration -> one line, exit 2.
 #include <gtest/gtest.h>
 
+#include <numbers>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -173,7 +174,7 @@ TEST(CliMonoOdometryKitti, ForwardCameraOnTheRoadWithThePlaneTiltEstimated) {
   const Rigid3d gt_last = *ds.groundtruth->Interpolate(ds.frames.back().t, 1e-3);
   const double gt_turn = yaw(gt_first.Inverse() * gt_last);
   const double est_turn = yaw(*est.Interpolate(ds.frames.back().t, 1e-3));
-  EXPECT_GT(std::abs(gt_turn), 60.0 * M_PI / 180.0);
+  EXPECT_GT(std::abs(gt_turn), 60.0 * std::numbers::pi / 180.0);
   EXPECT_NEAR(est_turn, gt_turn, 0.05 * std::abs(gt_turn));
 }
 

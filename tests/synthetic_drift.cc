@@ -1,6 +1,7 @@
 #include "synthetic_drift.h"
 
 #include <cmath>
+#include <numbers>
 #include <random>
 
 #include "traverse/geometry/se3.h"
@@ -12,7 +13,7 @@ Trajectory ApplyDrift(const Trajectory& groundtruth, const DriftModel& model) {
   if (groundtruth.empty()) return out;
   std::mt19937_64 rng(model.seed);
   std::normal_distribution<double> normal(0.0, 1.0);
-  constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
+  constexpr double kDegToRad = std::numbers::pi / 180.0;
 
   Rigid3d pose = groundtruth.front().pose;
   out.Add(groundtruth.front().t, pose);

@@ -18,15 +18,14 @@ using Eigen::Vector2d;
 using Eigen::Vector3d;
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr double kPi = std::numbers::pi;
 constexpr double kUnitTolerance = 1e-3;     // on |A| and |O|
 constexpr double kLinearityEpsilon = 1e-8;  // |Λ| below this is Λ = 0; the branches differ by O(Λ² θ³)
 constexpr double kSmallTheta = 1e-8;        // rad; below, χ/L = 1/ζ up to O(θ²)
 // Largest CAHVORE field angle: beyond any lens, and it keeps the pupil shift
 // (θ / sin θ - 1) E bounded.
-constexpr double kMaxFieldAngle = 0.95 * kPi;
+constexpr double kMaxFieldAngle = 0.95 * std::numbers::pi;
 // CAHVORE projects points up to this far beyond the image's field of view.
-constexpr double kFieldMargin = 10.0 * kPi / 180.0;
+constexpr double kFieldMargin = 10.0 * std::numbers::pi / 180.0;
 constexpr int kMaxIterations = 100;
 
 // D(t) = t (1 + r0 + r1 t² + r2 t⁴) and D'(t).
@@ -169,7 +168,9 @@ CahvorCamera::CahvorCamera(const CahvorParams& params, int width, int height, co
   // The linearity map χ(θ) increases up to Λθ = π/2 (tan: to infinity, sin:
   // to its maximum 1/|Λ|).
   max_theta_ = kMaxFieldAngle;
-  if (std::abs(linearity_) > kLinearityEpsilon) max_theta_ = std::min(max_theta_, kPi / (2.0 * std::abs(linearity_)));
+  if (std::abs(linearity_) > kLinearityEpsilon) {
+    max_theta_ = std::min(max_theta_, std::numbers::pi / (2.0 * std::abs(linearity_)));
+  }
   max_chi_ = (linearity_ >= 0.5) ? max_tan_ : std::min(max_tan_, ChiFromTheta(max_theta_));
   max_field_angle_ = max_theta_;
   if (cahvore) {
@@ -378,7 +379,7 @@ CahvLinearization CahvorCamera::Linearize() const {
                            hc,
                            vs,
                            vc,
-                           angle - kPi / 2.0,
+                           angle - std::numbers::pi / 2.0,
                            PinholeCamera(hs, vs, hc, vc, width_, height_, {}, "linearised CAHV"),
                            Rigid3d(rotation, c_)};
 }

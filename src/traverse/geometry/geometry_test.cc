@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <numbers>
 #include <random>
 
 #include "traverse/geometry/covariance.h"
@@ -13,8 +14,6 @@
 
 namespace traverse {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
 
 Vector6d RandomTangent(std::mt19937_64& rng, double rot_scale, double trans_scale) {
   std::normal_distribution<double> n(0.0, 1.0);
@@ -53,7 +52,7 @@ TEST(Rigid3d, RoverFromForwardCameraMapsAxes) {
 TEST(So3, ExpLogRoundTripIncludingSmallAndLargeAngles) {
   std::mt19937_64 rng(2);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
-  for (double angle : {0.0, 1e-12, 1e-7, 1e-4, 0.1, 1.0, 3.0, kPi - 1e-6}) {
+  for (double angle : {0.0, 1e-12, 1e-7, 1e-4, 0.1, 1.0, 3.0, std::numbers::pi - 1e-6}) {
     for (int i = 0; i < 20; ++i) {
       const Eigen::Vector3d axis = Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized();
       const Eigen::Vector3d phi = angle * axis;
@@ -168,12 +167,13 @@ TEST(Covariance, ComposeAndInvertMatchMonteCarlo) {
 TEST(Trajectory, InterpolatesWithSlerpAndLinearTranslation) {
   Trajectory traj;
   traj.Add(0.0, Rigid3d::Identity());
-  const Rigid3d b(Eigen::Quaterniond(Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitZ())), Eigen::Vector3d(2, 0, 0));
+  const Rigid3d b(Eigen::Quaterniond(Eigen::AngleAxisd(std::numbers::pi / 2, Eigen::Vector3d::UnitZ())),
+                  Eigen::Vector3d(2, 0, 0));
   traj.Add(2.0, b);
   const auto mid = traj.Interpolate(0.5);
   ASSERT_TRUE(mid.has_value());
   EXPECT_LT((mid->translation - Eigen::Vector3d(0.5, 0, 0)).norm(), 1e-12);
-  EXPECT_NEAR(RotationAngle(mid->rotation), kPi / 8, 1e-12);
+  EXPECT_NEAR(RotationAngle(mid->rotation), std::numbers::pi / 8, 1e-12);
   EXPECT_LT(PoseDistance(*traj.Interpolate(2.0), b), 1e-12);
   EXPECT_FALSE(traj.Interpolate(-0.1).has_value());
   EXPECT_FALSE(traj.Interpolate(2.1).has_value());

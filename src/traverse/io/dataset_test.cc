@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <numbers>
+
 #include "test_support.h"
 #include "traverse/geometry/se3.h"
 #include "traverse/io/dataset.h"
@@ -84,19 +86,20 @@ TEST(Dataset, MastCamerasFollowTheHeadAngles) {
     c.on_mast = true;
     c.head_from_camera = Rigid3d(RoverFromForwardCameraRotation(), Eigen::Vector3d(0, c.name == "left" ? 0.1 : -0.1, 0));
   }
-  ds.frames[2].mast_azimuth_rad = M_PI / 2;
-  ds.frames[3].mast_elevation_rad = -M_PI / 6;
+  ds.frames[2].mast_azimuth_rad = std::numbers::pi / 2;
+  ds.frames[3].mast_elevation_rad = -std::numbers::pi / 6;
   WriteDataset(ds, dir.path());
   const Dataset back = ReadDataset(dir.path());
   ASSERT_TRUE(back.mast.has_value());
   EXPECT_TRUE(back.cameras[0].on_mast);
-  EXPECT_NEAR(back.frames[2].mast_azimuth_rad, M_PI / 2, 1e-12);
+  EXPECT_NEAR(back.frames[2].mast_azimuth_rad, std::numbers::pi / 2, 1e-12);
   EXPECT_NEAR(back.RightFromLeft().translation.norm(), 0.2, 1e-12);
   const DatasetCamera& left = back.Camera("left");
   auto boresight = [&](const Frame& f) { return back.RoverFromCamera(left, f).RotationMatrix().col(2).eval(); };
   EXPECT_LT((boresight(back.frames[0]) - Eigen::Vector3d::UnitX()).norm(), 1e-12);   // straight ahead
   EXPECT_LT((boresight(back.frames[2]) - Eigen::Vector3d::UnitY()).norm(), 1e-12);   // 90° left
-  EXPECT_LT((boresight(back.frames[3]) - Eigen::Vector3d(std::cos(M_PI / 6), 0, -0.5)).norm(), 1e-12);  // 30° down
+  const Eigen::Vector3d thirty_down(std::cos(std::numbers::pi / 6), 0, -0.5);
+  EXPECT_LT((boresight(back.frames[3]) - thirty_down).norm(), 1e-12);
   // The head's rotation centre stays put: the left camera is 0.1 m left of it.
   EXPECT_LT((back.RoverFromCamera(left, back.frames[2]).translation - Eigen::Vector3d(0.3, 0.0, 1.3)).norm(), 1e-12);
 }

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <numbers>
 #include <random>
 #include <unordered_map>
 #include <utility>
@@ -17,9 +18,8 @@
 namespace traverse::sim {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr double kSpeedOfLightMPerNs = 0.299792458;
-constexpr double kDegToRad = kPi / 180.0;
+constexpr double kDegToRad = std::numbers::pi / 180.0;
 // Larger than any index of a cell (tile or bucket) used as a key half.
 constexpr int64_t kMaxCellIndex = int64_t{1} << 30;
 // Largest grid the table is sampled on; coarser spacing beyond.
@@ -57,9 +57,9 @@ class Rng {
     while (u1 <= 0.0) u1 = Uniform();
     const double u2 = Uniform();
     const double radius = std::sqrt(-2.0 * std::log(u1));
-    spare_ = radius * std::sin(2.0 * kPi * u2);
+    spare_ = radius * std::sin(2.0 * std::numbers::pi * u2);
     has_spare_ = true;
-    return radius * std::cos(2.0 * kPi * u2);
+    return radius * std::cos(2.0 * std::numbers::pi * u2);
   }
 
  private:
@@ -437,9 +437,10 @@ SubsurfaceModel::SubsurfaceModel(const Surface& surface, const SubsurfaceOptions
   wave_norm_ = 0.0;
   for (const double factor : {1.0, 1.7, 2.9, 4.6}) {
     const double wavelength = factor * options_.active_layer_depth_wavelength_m;
-    const double direction = depth_rng.Uniform(0.0, 2.0 * kPi);
-    wave_vectors_.push_back(2.0 * kPi / wavelength * Eigen::Vector2d(std::cos(direction), std::sin(direction)));
-    wave_phases_.push_back(depth_rng.Uniform(0.0, 2.0 * kPi));
+    const double direction = depth_rng.Uniform(0.0, 2.0 * std::numbers::pi);
+    wave_vectors_.push_back(2.0 * std::numbers::pi / wavelength *
+                            Eigen::Vector2d(std::cos(direction), std::sin(direction)));
+    wave_phases_.push_back(depth_rng.Uniform(0.0, 2.0 * std::numbers::pi));
     wave_amplitudes_.push_back(factor);
     wave_norm_ += factor;
   }
@@ -661,7 +662,7 @@ Bounds2d SubsurfaceRegion(const std::vector<GprTrigger>& triggers, const Subsurf
 // --- Synthesis -----------------------------------------------------------------
 
 double Ricker(double t_ns, double frequency_mhz) {
-  const double a = kPi * frequency_mhz * 1e-3 * t_ns;
+  const double a = std::numbers::pi * frequency_mhz * 1e-3 * t_ns;
   const double a2 = a * a;
   return (1.0 - 2.0 * a2) * std::exp(-a2);
 }
@@ -671,8 +672,8 @@ namespace {
 // d/dt of Ricker [1/ns].
 double RickerDerivative(double t_ns, double frequency_mhz) {
   const double f = frequency_mhz * 1e-3;
-  const double a2 = kPi * kPi * f * f * t_ns * t_ns;
-  return -2.0 * kPi * kPi * f * f * t_ns * (3.0 - 2.0 * a2) * std::exp(-a2);
+  const double a2 = std::numbers::pi * std::numbers::pi * f * f * t_ns * t_ns;
+  return -2.0 * std::numbers::pi * std::numbers::pi * f * f * t_ns * (3.0 - 2.0 * a2) * std::exp(-a2);
 }
 
 // What SimulateGpr shares between traces.
@@ -876,7 +877,8 @@ std::vector<double> SynthesizeTrace(const Synthesis& syn, const Eigen::Vector3d&
         const double tau = 2.0 * r / v1;
         if (tau > syn.max_time_ns) continue;
         const double cos_phi = std::abs(f.n.dot(d)) / r;
-        const double common = f.weight * cos_phi / (2.0 * kPi * r2) * std::exp(-alpha2 * r) * syn.Pattern(c) * syn.Taper(c);
+        const double common =
+            f.weight * cos_phi / (2.0 * std::numbers::pi * r2) * std::exp(-alpha2 * r) * syn.Pattern(c) * syn.Taper(c);
         AddImpulse(syn, tau, common / v1, &far_bins);
         AddImpulse(syn, tau, common / r, &near_bins);
       }
@@ -915,8 +917,8 @@ std::vector<double> SynthesizeTrace(const Synthesis& syn, const Eigen::Vector3d&
         const double t_one = OneWayTime(toward > 0.0 ? outside : own, f.p, &transmission);
         if (2.0 * t_one > syn.max_time_ns) continue;
         const double reflection = toward > 0.0 ? r_face : -r_face;
-        const double common = reflection * transmission * f.weight * (std::abs(toward) / r) / (2.0 * kPi * r2) *
-                              std::exp(-alpha2 * r) * syn.Pattern(c) * syn.Taper(c);
+        const double common = reflection * transmission * f.weight * (std::abs(toward) / r) /
+                              (2.0 * std::numbers::pi * r2) * std::exp(-alpha2 * r) * syn.Pattern(c) * syn.Taper(c);
         AddImpulse(syn, 2.0 * t_one, common * t_one / r, &far_bins);  // / v_eff
         AddImpulse(syn, 2.0 * t_one, common / r, &near_bins);
       }

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <ctime>
+#include <numbers>
 #include <string>
 #include <vector>
 
@@ -20,8 +21,6 @@ namespace {
 
 using ::testing::HasSubstr;
 using testing::ErrorMessage;
-
-constexpr double kPi = 3.14159265358979323846;
 
 // A straight drive along +x at y = 0 from x0 to x1 at 0.1 m/s, one pose per
 // 0.5 m, rover level and heading +x.
@@ -158,19 +157,19 @@ TEST(GprTriggerTest, TurningInPlaceFiresAlongTheAntennaArc) {
   Trajectory path;
   const Eigen::Vector3d p(3.0, 4.0, 0.0);
   const Eigen::Quaterniond yaw0 = Eigen::Quaterniond::Identity();
-  const Eigen::Quaterniond yaw90(Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitZ()));
+  const Eigen::Quaterniond yaw90(Eigen::AngleAxisd(std::numbers::pi / 2, Eigen::Vector3d::UnitZ()));
   path.Add(0.0, Rigid3d(yaw0, p));
   path.Add(10.0, Rigid3d(yaw90, p));
   path.Add(20.0, Rigid3d(yaw90, p));  // pause: nothing fires
   path.Add(30.0, Rigid3d(yaw0, p));
   const Rigid3d lever(Eigen::Quaterniond::Identity(), Eigen::Vector3d(1.0, 0.0, 0.0));
   const std::vector<GprTrigger> g = TriggerGprTraces(path, lever, 0.05);
-  ASSERT_EQ(g.size(), static_cast<size_t>(std::floor(kPi / 0.05)) + 1);  // 0 .. 3.10 m of arc
+  ASSERT_EQ(g.size(), static_cast<size_t>(std::floor(std::numbers::pi / 0.05)) + 1);  // 0 .. 3.10 m of arc
   for (size_t k = 0; k < g.size(); ++k) {
     // Trace k fires 0.05 k m of arc along: at that angle on the way out, and
     // at π - that angle on the way back.
     const double s = 0.05 * static_cast<double>(k);
-    const double angle = s <= kPi / 2 ? s : kPi - s;
+    const double angle = s <= std::numbers::pi / 2 ? s : std::numbers::pi - s;
     EXPECT_NEAR((g[k].antenna_in_site - (p + Eigen::Vector3d(std::cos(angle), std::sin(angle), 0.0))).norm(), 0.0, 5e-6)
         << k;
     EXPECT_TRUE(g[k].t < 10.0 + 1e-9 || g[k].t > 20.0 - 1e-9) << "fired during the pause at t = " << g[k].t;

@@ -16,8 +16,6 @@
 namespace traverse::sim {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
-
 // Steps of the central differences along the path and in point turns
 // (motion.h, "Numerical accuracy").
 constexpr double kPathStep = 1e-3;   // [m]
@@ -44,7 +42,7 @@ const GaussLegendre& Gl8() {
     GaussLegendre g;
     const int n = GaussLegendre::kN;
     for (int i = 0; i < n; ++i) {
-      double x = std::cos(kPi * (i + 0.75) / (n + 0.5));
+      double x = std::cos(std::numbers::pi * (i + 0.75) / (n + 0.5));
       double dp = 0.0;
       for (int it = 0; it < 100; ++it) {
         double p0 = 1.0, p1 = x;
@@ -92,7 +90,7 @@ double Sinc(double x) {
 }
 
 double WrapPi(double a) {
-  a = std::remainder(a, 2.0 * kPi);
+  a = std::remainder(a, 2.0 * std::numbers::pi);
   return a;
 }
 
@@ -189,7 +187,7 @@ class RestToRest {
       const double u = tau - ta_;
       if (variation_ > 0.0) {
         // v = vp (1 − A sin⁴θ), θ = π N u / T_c; ∫ sin⁴ = 3θ/8 − sin 2θ / 4 + sin 4θ / 32.
-        const double k = kPi * cycles_ / tc_, th = k * u;
+        const double k = std::numbers::pi * cycles_ / tc_, th = k * u;
         const double s = std::sin(th), c = std::cos(th);
         *d = d_ramp + vp_ * (u - variation_ / k * (0.375 * th - 0.25 * std::sin(2.0 * th) + std::sin(4.0 * th) / 32.0));
         *v = vp_ * (1.0 - variation_ * s * s * s * s);
@@ -252,9 +250,9 @@ double NormalSampler::operator()() {
   const double u1 = (static_cast<double>(engine_() >> 11) + 1.0) * kInv53;  // (0, 1]
   const double u2 = static_cast<double>(engine_() >> 11) * kInv53;          // [0, 1)
   const double r = std::sqrt(-2.0 * std::log(u1));
-  spare_ = r * std::sin(2.0 * kPi * u2);
+  spare_ = r * std::sin(2.0 * std::numbers::pi * u2);
   has_spare_ = true;
-  return r * std::cos(2.0 * kPi * u2);
+  return r * std::cos(2.0 * std::numbers::pi * u2);
 }
 
 uint64_t NormalSampler::StreamSeed(uint64_t seed, uint64_t stream) {
@@ -427,7 +425,7 @@ namespace {
 // transition fillet of total deflection `deflection` (in (0, π)) leaves
 // the incoming leg; infinite when the legs nearly reverse.
 double FilletTangentLength(double radius, double transition, double deflection) {
-  if (deflection > kPi - 1e-6) return std::numeric_limits<double>::infinity();
+  if (deflection > std::numbers::pi - 1e-6) return std::numeric_limits<double>::infinity();
   Path p;
   p.ArcWithTransitions(radius, deflection, transition);
   const Eigen::Vector2d e = p.end().position;
@@ -550,9 +548,10 @@ Path WaypointPath(const std::vector<Eigen::Vector2d>& points, const WaypointOpti
 
 void TargetApproachOptions::Check() const {
   CheckRange("TargetApproachOptions", "step_length_m", step_length_m, 0.0, 10.0, "m", true);
-  CheckRange("TargetApproachOptions", "max_heading_change_rad", max_heading_change_rad, 0.0, kPi, "rad", true);
+  CheckRange("TargetApproachOptions", "max_heading_change_rad", max_heading_change_rad, 0.0, std::numbers::pi, "rad",
+             true);
   CheckRange("TargetApproachOptions", "standoff_m", standoff_m, 0.0, 1e6, "m");
-  CheckRange("TargetApproachOptions", "heading_noise_rad", heading_noise_rad, 0.0, kPi, "rad");
+  CheckRange("TargetApproachOptions", "heading_noise_rad", heading_noise_rad, 0.0, std::numbers::pi, "rad");
   if (max_steps < 1) throw Error("TargetApproachOptions", "max_steps", fmt::format(">= 1, got {}", max_steps));
 }
 

@@ -3,7 +3,7 @@
 // wheel slip model.
 //
 //   Path path({0.0, 0.0}, 0.0);                       // start at the site origin, facing east
-//   path.Straight(5.0).ArcWithTransitions(2.0, M_PI / 2, 0.5).Straight(3.0);
+//   path.Straight(5.0).ArcWithTransitions(2.0, std::numbers::pi / 2, 0.5).Straight(3.0);
 //   MotionOptions options;
 //   options.speed.cruise_speed_mps = 0.1;
 //   Motion motion(terrain, path, options);            // terrain must outlive motion

@@ -20,8 +20,7 @@
 namespace traverse::sim {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
-constexpr double kDeg = kPi / 180.0;
+constexpr double kDeg = std::numbers::pi / 180.0;
 
 const Bounds2d kBigBounds{-500.0, 500.0, -500.0, 500.0};
 
@@ -44,7 +43,7 @@ class SinusoidalHills : public Surface {
 
  private:
   double a1_ = 0.4, a2_ = 0.15, tilt_ = 0.05;
-  double k1_ = 2 * kPi / 9.0, k2_ = 2 * kPi / 7.0, k3_ = 2 * kPi / 4.5;
+  double k1_ = 2 * std::numbers::pi / 9.0, k2_ = 2 * std::numbers::pi / 7.0, k3_ = 2 * std::numbers::pi / 4.5;
 };
 
 PlaneSurface Flat(double z0 = 0.0) { return PlaneSurface(kBigBounds, z0); }
@@ -177,15 +176,17 @@ MotionOptions Options(double speed, double accel) {
 
 TEST(PathTest, StraightAndArcClosedForm) {
   Path p({1.0, 2.0}, 30 * kDeg);
-  p.Straight(4.0).Arc(2.0, kPi / 2);
-  EXPECT_DOUBLE_EQ(p.Length(), 4.0 + kPi);
-  const Eigen::Vector2d corner = Eigen::Vector2d(1.0, 2.0) + 4.0 * Eigen::Vector2d(std::cos(kPi / 6), std::sin(kPi / 6));
+  p.Straight(4.0).Arc(2.0, std::numbers::pi / 2);
+  EXPECT_DOUBLE_EQ(p.Length(), 4.0 + std::numbers::pi);
+  const Eigen::Vector2d corner =
+      Eigen::Vector2d(1.0, 2.0) + 4.0 * Eigen::Vector2d(std::cos(std::numbers::pi / 6), std::sin(std::numbers::pi / 6));
   EXPECT_LT((p.At(4.0).position - corner).norm(), 1e-14);
-  const Eigen::Vector2d center = corner + 2.0 * Eigen::Vector2d(-std::sin(kPi / 6), std::cos(kPi / 6));
+  const Eigen::Vector2d center =
+      corner + 2.0 * Eigen::Vector2d(-std::sin(std::numbers::pi / 6), std::cos(std::numbers::pi / 6));
   for (double s = 4.0; s <= p.Length(); s += 0.1) {
     const Pose2d q = p.At(s);
     EXPECT_NEAR((q.position - center).norm(), 2.0, 1e-14);
-    EXPECT_NEAR(q.heading, kPi / 6 + (s - 4.0) / 2.0, 1e-14);
+    EXPECT_NEAR(q.heading, std::numbers::pi / 6 + (s - 4.0) / 2.0, 1e-14);
   }
 }
 
@@ -277,13 +278,13 @@ TEST(PathTest, SharpCornerBecomesAPointTurnAtTheWaypoint) {
 
 TEST(PathTest, AppendConcatenatesRelativePieces) {
   Path a({0, 0}, 0.0);
-  a.Straight(2.0).Arc(1.0, kPi / 2);
+  a.Straight(2.0).Arc(1.0, std::numbers::pi / 2);
   Path b({100, 100}, 1.0);  // its start pose is ignored
-  b.TurnInPlace(-kPi / 2).Straight(1.0);
+  b.TurnInPlace(-std::numbers::pi / 2).Straight(1.0);
   a.Append(b);
   EXPECT_NEAR(a.end().heading, 0.0, 1e-15);
   EXPECT_LT((a.end().position - Eigen::Vector2d(4.0, 1.0)).norm(), 1e-14);
-  EXPECT_DOUBLE_EQ(a.Length(), 3.0 + kPi / 2);
+  EXPECT_DOUBLE_EQ(a.Length(), 3.0 + std::numbers::pi / 2);
 }
 
 TEST(PathTest, TargetApproachStepsAndTurnsAreBounded) {
@@ -398,7 +399,7 @@ TEST(MotionTest, ArcPositionOnCircleAndHeadingExact) {
       EXPECT_NEAR((p - center).norm(), radius, 1e-12);
       EXPECT_NEAR(s.heading, h0 + sign * s.distance / radius, 1e-12);
       const Eigen::Vector3d x = s.site_from_rover.RotationMatrix().col(0);
-      EXPECT_NEAR(std::atan2(x.y(), x.x()), std::remainder(s.heading, 2 * kPi), 1e-12);
+      EXPECT_NEAR(std::atan2(x.y(), x.x()), std::remainder(s.heading, 2 * std::numbers::pi), 1e-12);
       const double speed = s.velocity_in_site.norm();
       EXPECT_NEAR(s.angular_velocity_in_rover.z(), sign * speed / radius, 1e-11);
       EXPECT_NEAR(s.angular_velocity_in_rover.head<2>().norm(), 0.0, 1e-12);
@@ -421,7 +422,8 @@ TEST(MotionTest, SlopePitchEqualsSlopeAngleAndZFollowsPlane) {
   struct Case {
     double heading, pitch, roll;
   };
-  for (const Case& c : {Case{0.0, alpha, 0.0}, Case{kPi, -alpha, 0.0}, Case{kPi / 2, 0.0, -alpha}}) {
+  for (const Case& c :
+       {Case{0.0, alpha, 0.0}, Case{std::numbers::pi, -alpha, 0.0}, Case{std::numbers::pi / 2, 0.0, -alpha}}) {
     const Motion m(plane, StraightTransect({1.0, 2.0}, c.heading, 4.0), o);
     for (double t = 0.0; t <= m.EndTime(); t += 1.3) {
       const RoverState s = m.State(t);
@@ -545,7 +547,7 @@ TEST(MotionTest, SpeedVariationIsClosedForm) {
   const double n = std::round(tc / 10.0);
   EXPECT_EQ(n, 11.0);
   for (double u = 0.0; u <= tc; u += 1.1) {
-    const double s = std::sin(kPi * n * u / tc);
+    const double s = std::sin(std::numbers::pi * n * u / tc);
     EXPECT_NEAR(m.Velocity(ta + u).norm(), 0.2 * (1 - 0.4 * s * s * s * s), 1e-13);
   }
   EXPECT_NEAR(m.DistanceTravelled(m.EndTime()), length, 1e-12);
@@ -628,17 +630,17 @@ TEST(WheelTest, ArcAndInPlaceTurnSideTravel) {
     o.slip.base_slip = 0.1;
     o.slip.turn_slip = 0.15;
     Path p({3, 4}, 0.3);
-    p.TurnInPlace(kPi / 2);
+    p.TurnInPlace(std::numbers::pi / 2);
     const Motion m(ground, p, o);
-    EXPECT_NEAR(m.Duration(), kPi / 2 / 0.1 + 1.875 * 0.1 / 0.1, 1e-12);
+    EXPECT_NEAR(m.Duration(), std::numbers::pi / 2 / 0.1 + 1.875 * 0.1 / 0.1, 1e-12);
     const WheelSimulation sim = SimulateWheels(m, w);
     // The last sample precedes EndTime(): compare with the turn made by then.
     const double expected = half * (m.State(sim.samples.back().t).heading - 0.3) / (1.0 - 0.25) / r;
-    EXPECT_NEAR(expected, half * (kPi / 2) / (1.0 - 0.25) / r, 1e-6);
+    EXPECT_NEAR(expected, half * (std::numbers::pi / 2) / (1.0 - 0.25) / r, 1e-6);
     EXPECT_NEAR(sim.samples.back().left_rad, -expected, 1e-11);
     EXPECT_NEAR(sim.samples.back().right_rad, expected, 1e-11);
     EXPECT_LT((m.SiteFromRover(m.EndTime()).translation.head<2>() - Eigen::Vector2d(3, 4)).norm(), 1e-15);
-    EXPECT_NEAR(m.State(m.EndTime()).heading, 0.3 + kPi / 2, 1e-12);
+    EXPECT_NEAR(m.State(m.EndTime()).heading, 0.3 + std::numbers::pi / 2, 1e-12);
   }
 }
 
@@ -680,7 +682,7 @@ TEST(WheelTest, QuantisationToTicks) {
   const WheelSimulation q = SimulateWheels(m, w);
   w.ticks_per_revolution = 0;
   const WheelSimulation exact = SimulateWheels(m, w);
-  const double tick = 2 * kPi / 1000;
+  const double tick = 2 * std::numbers::pi / 1000;
   for (size_t k = 0; k < q.samples.size(); ++k) {
     EXPECT_LE(std::abs(q.samples[k].left_rad - exact.samples[k].left_rad), 0.5 * tick + 1e-12);
     const double n = q.samples[k].right_rad / tick;
@@ -752,7 +754,8 @@ TEST(ImuTest, AtRestMeasuresGravityOnly) {
   for (const double g : {kMarsGravity, kEarthGravity}) {
     ImuOptions imu;
     imu.gravity_mps2 = g;
-    imu.rover_from_imu = Rigid3d(ExpSO3(Eigen::Vector3d(kPi, 0.0, 0.0)), Eigen::Vector3d(0.5, 0.0, 0.2));  // upside down
+    imu.rover_from_imu =
+        Rigid3d(ExpSO3(Eigen::Vector3d(std::numbers::pi, 0.0, 0.0)), Eigen::Vector3d(0.5, 0.0, 0.2));  // upside down
     const ImuSimulation sim = SimulateImu(m, imu.NoiseFree());
     ASSERT_EQ(sim.samples.size(), 401u);
     const Rigid3d site_from_imu = m.SiteFromRover(1.0) * imu.rover_from_imu;
@@ -777,7 +780,7 @@ TEST(ImuTest, LeverArmInAPointTurn) {
   const Motion m(ground, p, o);
   ImuOptions imu;
   const Eigen::Vector3d r(0.6, -0.25, 0.35);
-  imu.rover_from_imu = Rigid3d(ExpSO3(Eigen::Vector3d(0.0, 0.0, kPi / 2)), r);  // yawed by 90°
+  imu.rover_from_imu = Rigid3d(ExpSO3(Eigen::Vector3d(0.0, 0.0, std::numbers::pi / 2)), r);  // yawed by 90°
   const ImuOptions ideal = imu.NoiseFree();
   for (double t = 0.1; t < m.EndTime(); t += 0.4) {
     const RoverState s = m.State(t);

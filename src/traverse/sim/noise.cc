@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <numbers>
 
 #include <fmt/format.h>
 
@@ -18,7 +19,7 @@ struct GradientTable {
   std::array<double, 32> x, y;
   GradientTable() {
     for (int k = 0; k < 32; ++k) {
-      const double a = (k + 0.5) * (2.0 * M_PI / 32.0);
+      const double a = (k + 0.5) * (2.0 * std::numbers::pi / 32.0);
       x[static_cast<size_t>(k)] = std::cos(a);
       y[static_cast<size_t>(k)] = std::sin(a);
     }
@@ -90,7 +91,7 @@ double GaussianFromHash(uint64_t h) {
   // Two independent 32-bit uniforms in (0, 1].
   const double u1 = (static_cast<double>(h >> 32) + 1.0) * 0x1.0p-32;
   const double u2 = static_cast<double>(h & 0xffffffffULL) * 0x1.0p-32;
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
+  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
 }
 
 double GradientNoise(double x, double y, uint64_t seed) { return Gradient2(x, y, seed, nullptr); }
@@ -123,7 +124,7 @@ Fbm::Fbm(const FbmOptions& options, uint64_t seed) : options_(options) {
   for (int k = 0; k < num_octaves_; ++k) {
     Octave& o = octaves_[k];
     const uint64_t h = HashCoords(seed, k, 0x5eed);
-    const double angle = 2.0 * M_PI * UnitFromHash(h, 0);
+    const double angle = 2.0 * std::numbers::pi * UnitFromHash(h, 0);
     o.frequency = frequency;
     o.amplitude = amplitude;
     o.cos_a = std::cos(angle);

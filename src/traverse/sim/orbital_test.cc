@@ -25,8 +25,6 @@ using ::testing::HasSubstr;
 using ::traverse::testing::ErrorMessage;
 using ::traverse::testing::TempDir;
 
-constexpr double kPi = std::numbers::pi;
-
 // A flat plane of uniform albedo with dark disks (albedo ramps linearly over
 // 10 cm at the rim, so Albedo stays continuous): point-like features whose
 // image centroids are the disks' centres.
@@ -56,12 +54,14 @@ class WavySurface : public Surface {
   explicit WavySurface(Bounds2d bounds) : bounds_(bounds) {}
   Bounds2d bounds() const override { return bounds_; }
   double Height(double x, double y) const override {
-    return 2.0 * std::sin(2 * kPi * x / 37.0) * std::cos(2 * kPi * y / 23.0) + 0.03 * x - 0.01 * y;
+    const double sx = std::sin(2 * std::numbers::pi * x / 37.0), cy = std::cos(2 * std::numbers::pi * y / 23.0);
+    return 2.0 * sx * cy + 0.03 * x - 0.01 * y;
   }
   double SmoothHeight(double x, double y) const override { return Height(x, y); }
   Eigen::Vector2d SmoothGradient(double x, double y) const override {
-    return {2.0 * (2 * kPi / 37.0) * std::cos(2 * kPi * x / 37.0) * std::cos(2 * kPi * y / 23.0) + 0.03,
-            -2.0 * (2 * kPi / 23.0) * std::sin(2 * kPi * x / 37.0) * std::sin(2 * kPi * y / 23.0) - 0.01};
+    const double ax = 2 * std::numbers::pi * x / 37.0, ay = 2 * std::numbers::pi * y / 23.0;
+    return {2.0 * (2 * std::numbers::pi / 37.0) * std::cos(ax) * std::cos(ay) + 0.03,
+            -2.0 * (2 * std::numbers::pi / 23.0) * std::sin(ax) * std::sin(ay) - 0.01};
   }
   double Albedo(double, double) const override { return 0.3; }
 
@@ -181,10 +181,10 @@ TEST(OrbitalTest, TruthPlacesTheSiteAndSnapsTheGrids) {
   EXPECT_NEAR(origin.lat_deg, o.site_latitude_deg, 1e-9);
   EXPECT_NEAR(origin.lon_deg, o.site_longitude_deg, 1e-9);
   EXPECT_NEAR(t.site_origin_in_map.x(), 0.0, 1e-6);  // on the central meridian
-  EXPECT_NEAR(t.site_origin_in_map.y(), kMarsSphereRadiusM * o.site_latitude_deg * kPi / 180.0, 1e-6);
+  EXPECT_NEAR(t.site_origin_in_map.y(), kMarsSphereRadiusM * o.site_latitude_deg * std::numbers::pi / 180.0, 1e-6);
   // 1 km north of the site is 1000 / R radians of latitude further north.
-  EXPECT_NEAR(t.LatLonFromSite({0.0, 1000.0}).lat_deg - o.site_latitude_deg, 1000.0 / kMarsSphereRadiusM * 180 / kPi,
-              1e-9);
+  EXPECT_NEAR(t.LatLonFromSite({0.0, 1000.0}).lat_deg - o.site_latitude_deg,
+              1000.0 / kMarsSphereRadiusM * 180 / std::numbers::pi, 1e-9);
   const Eigen::Vector2d back = t.SiteFromLatLon(t.LatLonFromSite({123.0, -45.0}));
   EXPECT_NEAR(back.x(), 123.0, 1e-6);
   EXPECT_NEAR(back.y(), -45.0, 1e-6);
@@ -220,8 +220,8 @@ TEST(OrbitalTest, DarkDisksAppearWhereTheTruthPredicts) {
   ASSERT_EQ(ori.geotransform, truth.ori.geotransform);
   const double background = MedianValid(ori.data);
   // Flat ground: albedo × (ambient + (1 - ambient) sin(elevation)) × gain.
-  EXPECT_NEAR(background, o.ori_gain_dn * 0.5 * (o.ambient + (1 - o.ambient) * std::sin(o.sun_elevation_deg * kPi / 180)),
-              1.0);
+  const double sun_sine = std::sin(o.sun_elevation_deg * std::numbers::pi / 180);
+  EXPECT_NEAR(background, o.ori_gain_dn * 0.5 * (o.ambient + (1 - o.ambient) * sun_sine), 1.0);
   for (const Eigen::Vector2d& d : disks) {
     const Eigen::Vector2d predicted = truth.PixelOfTrueSite(OrbitalProduct::kOri, d);
     const Eigen::Vector2d found = DarkCentroid(ori.data, predicted, 6, background - 4.0);
@@ -273,7 +273,7 @@ TEST(OrbitalTest, DtmIsTheAreaAveragedHeightAtTheMisregisteredLocation) {
   // differs from the centre value by at most ½ A (kx² + ky²) σ², σ² <= 1/12 m²
   // the samples' second moment over a 1 m cell (< 1 cm here); Float32 at
   // -4500 m resolves 0.5 mm.
-  const double kx = 2 * kPi / 37.0, ky = 2 * kPi / 23.0;
+  const double kx = 2 * std::numbers::pi / 37.0, ky = 2 * std::numbers::pi / 23.0;
   const double bound = 0.5 * 2.0 * (kx * kx + ky * ky) / 12.0 + 1e-3;
   int valid = 0, nodata = 0;
   double worst = 0.0;

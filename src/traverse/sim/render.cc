@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numbers>
 #include <vector>
 
 #include <fmt/format.h>
@@ -156,7 +157,7 @@ void RenderOptions::Check() const {
 
 double SkyRadiance(const Lighting& lighting, const Eigen::Vector3d& dir, uint64_t seed) {
   const double up = std::clamp(dir.z(), 0.0, 1.0);
-  const double e = std::asin(up) / (0.5 * M_PI);  // 0 at the horizon, 1 at the zenith
+  const double e = std::asin(up) / (0.5 * std::numbers::pi);  // 0 at the horizon, 1 at the zenith
   double l = lighting.sky_radiance_zenith + (lighting.sky_radiance_horizon - lighting.sky_radiance_zenith) *
                                                 (1.0 - e) * (1.0 - e);
   // Sun glow and haze: smooth functions of the direction.

@@ -39,6 +39,7 @@
 #pragma once
 
 #include <cstdint>
+#include <numbers>
 
 #include <Eigen/Core>
 #include <opencv2/core/mat.hpp>
@@ -51,7 +52,7 @@ namespace traverse::sim {
 
 struct Lighting {
   // Unit vector from the ground toward the sun, site frame (x east, y north, z up).
-  Eigen::Vector3d sun_direction = SunDirection(135.0 * M_PI / 180.0, 35.0 * M_PI / 180.0);
+  Eigen::Vector3d sun_direction = SunDirection(135.0 * std::numbers::pi / 180.0, 35.0 * std::numbers::pi / 180.0);
   // Irradiance from the sun on a surface facing it, relative units, >= 0.
   double sun_irradiance = 1.0;
   // Diffuse irradiance from the whole sky on a horizontal surface, same units, >= 0.

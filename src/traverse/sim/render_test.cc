@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <numbers>
 #include <vector>
 
 #include "traverse/sim/terrain.h"
@@ -22,7 +23,7 @@ namespace {
 
 // Devon-like stereo camera: 70° horizontal field of view.
 PinholeCamera DevonCamera(int width = 640, int height = 480) {
-  const double f = (width / 2.0) / std::tan(35.0 * M_PI / 180.0);
+  const double f = (width / 2.0) / std::tan(35.0 * std::numbers::pi / 180.0);
   return PinholeCamera(f, f, (width - 1) / 2.0, (height - 1) / 2.0, width, height);
 }
 
@@ -98,7 +99,7 @@ TEST(Render, OptionsAndLightingChecked) {
 TEST(Render, DeterministicAcrossThreadCountsAndSeeded) {
   const Terrain terrain(PolygonOptions());
   const PinholeCamera cam(110.0, 110.0, 79.5, 59.5, 160, 120, {.k1 = -0.2, .k2 = 0.05});
-  const Rigid3d pose = CameraPose(terrain, 3.0, 1.0, 0.2, 1.0, 20.0 * M_PI / 180);
+  const Rigid3d pose = CameraPose(terrain, 3.0, 1.0, 0.2, 1.0, 20.0 * std::numbers::pi / 180);
   RenderOptions o;
   o.seed = 4;
   o.frame = 9;
@@ -118,7 +119,8 @@ TEST(Render, DeterministicAcrossThreadCountsAndSeeded) {
   TerrainOptions other = PolygonOptions();
   other.seed = 99;
   const Terrain terrain2(other);
-  const RenderedImage e = Render(terrain2, cam, CameraPose(terrain2, 3.0, 1.0, 0.2, 1.0, 20.0 * M_PI / 180), Lighting{}, o);
+  const RenderedImage e =
+      Render(terrain2, cam, CameraPose(terrain2, 3.0, 1.0, 0.2, 1.0, 20.0 * std::numbers::pi / 180), Lighting{}, o);
   EXPECT_FALSE(SameMat(a.image, e.image));
   ASSERT_EQ(a.image.type(), CV_8UC1);
   ASSERT_EQ(a.depth.type(), CV_32FC1);
@@ -131,8 +133,8 @@ TEST(Render, StereoPairDepthIsExactGeometry) {
   // Devon-like rig: 24 cm baseline, 70° HFOV, 640×480, 1 m above ground, 20° down.
   const Terrain terrain(PolygonOptions());
   const PinholeCamera cam = DevonCamera();
-  const Rigid3d left = CameraPose(terrain, 12.0, -2.0, 0.1, 1.0, 20.0 * M_PI / 180);
-  const Rigid3d right = CameraPose(terrain, 12.0, -2.0, 0.1, 1.0, 20.0 * M_PI / 180, 0.24);
+  const Rigid3d left = CameraPose(terrain, 12.0, -2.0, 0.1, 1.0, 20.0 * std::numbers::pi / 180);
+  const Rigid3d right = CameraPose(terrain, 12.0, -2.0, 0.1, 1.0, 20.0 * std::numbers::pi / 180, 0.24);
   RenderOptions o;  // depth does not depend on shading: one sample, no shadows
   o.samples_per_pixel = 1;
   o.shadows = false;
@@ -235,9 +237,9 @@ TEST(Render, LambertianPlaneIntensity) {
   const PinholeCamera cam(60.0, 60.0, 31.5, 23.5, 64, 48);
   for (const auto& [gx, gy] : {std::pair{0.0, 0.0}, std::pair{0.2, -0.1}}) {
     const UniformPlane plane(0.4, 0.0, gx, gy);
-    const Rigid3d pose = CameraPose(plane, 0.0, 0.0, 0.0, 1.5, 60.0 * M_PI / 180);
+    const Rigid3d pose = CameraPose(plane, 0.0, 0.0, 0.0, 1.5, 60.0 * std::numbers::pi / 180);
     Lighting light;
-    light.sun_direction = Lighting::SunDirection(0.7, 40.0 * M_PI / 180);
+    light.sun_direction = Lighting::SunDirection(0.7, 40.0 * std::numbers::pi / 180);
     const RenderOptions o = ExactOptions();
     const RenderedImage img = Render(plane, cam, pose, light, o);
     const Eigen::Vector3d n = Eigen::Vector3d(-gx, -gy, 1.0).normalized();
@@ -271,7 +273,7 @@ TEST(Render, CastShadowDarkensByTheDirectFraction) {
   // Looking straight down from 3 m.
   const Rigid3d pose(Eigen::Matrix3d(Eigen::Vector3d(1, -1, -1).asDiagonal()), Eigen::Vector3d(0, 0, 3));
   Lighting light;
-  light.sun_direction = Lighting::SunDirection(0.0, 35.0 * M_PI / 180);  // sun toward +x
+  light.sun_direction = Lighting::SunDirection(0.0, 35.0 * std::numbers::pi / 180);  // sun toward +x
   RenderOptions o = ExactOptions();
   o.samples_per_pixel = 1;
   const RenderedImage img = Render(surface, cam, pose, light, o);
@@ -295,7 +297,8 @@ TEST(Render, CastShadowDarkensByTheDirectFraction) {
   EXPECT_NEAR(lit.dn, lit.lit, 0.5 + 1e-6);
   EXPECT_NEAR(shadowed.dn, shadowed.shadowed, 0.5 + 1e-6);
   // Darker by the direct-light fraction: ~ E_sky / (E_sun sin 35° + E_sky).
-  EXPECT_NEAR(shadowed.dn / lit.dn, light.sky_irradiance / (std::sin(35.0 * M_PI / 180) + light.sky_irradiance), 0.02);
+  EXPECT_NEAR(shadowed.dn / lit.dn,
+              light.sky_irradiance / (std::sin(35.0 * std::numbers::pi / 180) + light.sky_irradiance), 0.02);
   // Without shadows the same point is lit.
   o.shadows = false;
   const RenderedImage unshadowed = Render(surface, cam, pose, light, o);
@@ -306,7 +309,7 @@ TEST(Render, CastShadowDarkensByTheDirectFraction) {
 TEST(Render, SensorNoiseGainAndAutoExposure) {
   const UniformPlane plane(0.3, 0.0, 0.0, 0.0);
   const PinholeCamera cam(60.0, 60.0, 31.5, 23.5, 64, 48);
-  const Rigid3d pose = CameraPose(plane, 0.0, 0.0, 0.0, 1.5, 60.0 * M_PI / 180);
+  const Rigid3d pose = CameraPose(plane, 0.0, 0.0, 0.0, 1.5, 60.0 * std::numbers::pi / 180);
   RenderOptions o = ExactOptions();
   const double clean = Render(plane, cam, pose, Lighting{}, o).image.at<uint8_t>(20, 20);
   // Shot + read noise: σ² = DN / (e⁻/DN) + σ_read².
@@ -340,7 +343,8 @@ TEST(Render, PolygonTerrainLooksLikeDevonIsland) {
   const PinholeCamera cam = DevonCamera();
   RenderOptions o;
   o.num_threads = 2;
-  const RenderedImage img = Render(terrain, cam, CameraPose(terrain, 40.0, 3.0, -0.2, 1.0, 20.0 * M_PI / 180), Lighting{}, o);
+  const RenderedImage img =
+      Render(terrain, cam, CameraPose(terrain, 40.0, 3.0, -0.2, 1.0, 20.0 * std::numbers::pi / 180), Lighting{}, o);
   const double g12 = FractionAboveGradient(img.image, 12.0);
   EXPECT_GT(g12, 0.518 / 2);
   EXPECT_LT(g12, std::min(1.0, 0.518 * 2));
@@ -371,7 +375,8 @@ TEST(Render, FlatGroundSideCameraHasDenseTexture) {
   const PinholeCamera cam(500.0, 500.0, 319.5, 239.5, 640, 480);
   RenderOptions o;
   o.num_threads = 2;
-  const RenderedImage img = Render(flat, cam, CameraPose(flat, 5.0, 0.0, M_PI / 2, 0.77, 37.0 * M_PI / 180), Lighting{}, o);
+  const RenderedImage img = Render(
+      flat, cam, CameraPose(flat, 5.0, 0.0, std::numbers::pi / 2, 0.77, 37.0 * std::numbers::pi / 180), Lighting{}, o);
   const double g12 = FractionAboveGradient(img.image, 12.0);
   EXPECT_GT(g12 * 636 * 476, 16000.0);
   // Every part of the image is textured: each 80×80 block has high-gradient pixels.

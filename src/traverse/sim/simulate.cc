@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <numbers>
 #include <opencv2/imgcodecs.hpp>
 #include <random>
 
@@ -33,7 +34,7 @@ class FootprintSurface : public Surface {
     offsets_.push_back({Eigen::Vector2d::Zero(), 1.0});
     for (int ring = 1; ring <= 2; ++ring) {
       for (int k = 0; k < 8; ++k) {
-        const double a = (k + 0.5 * (ring - 1)) * M_PI / 4.0;
+        const double a = (k + 0.5 * (ring - 1)) * std::numbers::pi / 4.0;
         offsets_.push_back({0.5 * ring * radius_m * Eigen::Vector2d(std::cos(a), std::sin(a)), ring == 1 ? 1.0 : 0.5});
       }
     }

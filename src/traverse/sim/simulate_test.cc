@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <map>
+#include <numbers>
 #include <opencv2/imgcodecs.hpp>
 
 #include "test_support.h"
@@ -214,10 +215,10 @@ TEST(Scenarios, EveryPresetIsValidAndStaysOnItsTerrain) {
   }
   EXPECT_NEAR(MakeScenario("mock-rover", {}).path.Length(), 357.0, 1e-6);
   EXPECT_NEAR(MakeScenario("lake-orbiter-transect", {}).path.Length(), 60.0, 1e-9);
-  EXPECT_NEAR(MakeScenario("flat-arc", {}).path.Length(), 2.5 * M_PI / 2, 1e-9);
+  EXPECT_NEAR(MakeScenario("flat-arc", {}).path.Length(), 2.5 * std::numbers::pi / 2, 1e-9);
   ScenarioOverrides arc;
   arc.arc_deg = 280;
-  EXPECT_NEAR(MakeScenario("flat-arc", arc).path.Length(), 2.5 * 280 * M_PI / 180, 1e-9);
+  EXPECT_NEAR(MakeScenario("flat-arc", arc).path.Length(), 2.5 * 280 * std::numbers::pi / 180, 1e-9);
   // --frames N drives only as far as the N frames reach.
   ScenarioOverrides first;
   first.max_frames = 40;
@@ -228,15 +229,15 @@ TEST(Scenarios, EveryPresetIsValidAndStaysOnItsTerrain) {
 TEST(Scenarios, CamerasAreMountedAsSpecified) {
   const std::vector<CameraSpec> rig = DevonStereoRig(640, 480);
   const Eigen::Vector3d axis = rig[0].rover_from_camera.RotationMatrix().col(2);
-  EXPECT_NEAR(std::asin(-axis.z()) * 180 / M_PI, 20.0, 1e-9);  // 20° down
-  EXPECT_NEAR(2 * std::atan(320.0 / rig[0].intrinsics.fx()) * 180 / M_PI, 70.0, 1e-9);
+  EXPECT_NEAR(std::asin(-axis.z()) * 180 / std::numbers::pi, 20.0, 1e-9);  // 20° down
+  EXPECT_NEAR(2 * std::atan(320.0 / rig[0].intrinsics.fx()) * 180 / std::numbers::pi, 70.0, 1e-9);
   EXPECT_NEAR((rig[1].rover_from_camera.translation - rig[0].rover_from_camera.translation).norm(), 0.24, 1e-12);
   const CameraSpec side = SideLookingCamera();
   const Eigen::Vector3d side_axis = side.rover_from_camera.RotationMatrix().col(2);
-  EXPECT_NEAR(side_axis.y(), -std::cos(37 * M_PI / 180), 1e-12);  // to the rover's right
-  EXPECT_NEAR(side_axis.z(), -std::sin(37 * M_PI / 180), 1e-12);  // 37° down
+  EXPECT_NEAR(side_axis.y(), -std::cos(37 * std::numbers::pi / 180), 1e-12);  // to the rover's right
+  EXPECT_NEAR(side_axis.z(), -std::sin(37 * std::numbers::pi / 180), 1e-12);  // 37° down
   EXPECT_NEAR(side.rover_from_camera.translation.z(), 0.77, 1e-12);
-  EXPECT_NEAR(2 * std::atan(320.0 / side.intrinsics.fx()) * 180 / M_PI, 43.0, 1e-9);
+  EXPECT_NEAR(2 * std::atan(320.0 / side.intrinsics.fx()) * 180 / std::numbers::pi, 43.0, 1e-9);
 }
 
 TEST(Scenarios, TargetApproachPointsTheMastAtTheTarget) {

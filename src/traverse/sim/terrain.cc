@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <numbers>
 #include <utility>
 
 #include <fmt/format.h>
@@ -480,7 +481,7 @@ double Terrain::CandidateDensity(double* candidate_exponent) const {
   for (int k = 0; k < kN; ++k) {
     d[k] = std::exp(lo + (hi - lo) * (k + 0.5) / kN);
     rho[k] = 0.5 * d[k] * kMeanSqrtAspect;
-    area[k] = 0.25 * M_PI * d[k] * d[k];
+    area[k] = 0.25 * std::numbers::pi * d[k] * d[k];
   }
   double lambda = 0.0;
   double b = o.rock_size_exponent;
@@ -489,8 +490,8 @@ double Terrain::CandidateDensity(double* candidate_exponent) const {
     for (int k = 0; k < kN; ++k) wsum += (w[k] = std::pow(d[k], -b));  // mass per log D ∝ D^−b
     for (double& x : w) x /= wsum;
     for (int k = 0; k < kN; ++k) {
-      double m = 0.5 * w[k] * M_PI * 4.0 * rho[k] * rho[k];
-      for (int j = k + 1; j < kN; ++j) m += w[j] * M_PI * (rho[k] + rho[j]) * (rho[k] + rho[j]);
+      double m = 0.5 * w[k] * std::numbers::pi * 4.0 * rho[k] * rho[k];
+      for (int j = k + 1; j < kN; ++j) m += w[j] * std::numbers::pi * (rho[k] + rho[j]) * (rho[k] + rho[j]);
       mu[k] = m;
     }
     const auto realised = [&](double l) {
@@ -840,7 +841,7 @@ void Terrain::AppendCandidates(int size_class, int64_t ci, int64_t cj, std::vect
     r.inv_b = static_cast<float>(1.0 / (0.5 * diameter / std::sqrt(aspect)));
     const double a = 1.0 / static_cast<double>(r.inv_a), bb = 1.0 / static_cast<double>(r.inv_b);
     r.reach = static_cast<float>(a) * (1.0f + 1e-6f);
-    const double theta = M_PI * u(4);
+    const double theta = std::numbers::pi * u(4);
     r.cos_t = static_cast<float>(std::cos(theta));
     r.sin_t = static_cast<float>(std::sin(theta));
     r.h = static_cast<float>(0.5 * diameter *
@@ -855,7 +856,7 @@ void Terrain::AppendCandidates(int size_class, int64_t ci, int64_t cj, std::vect
     if (u(9) < 0.5) {
       const double lobe_r = bb * (0.35 + 0.3 * u(10));
       const double off = 0.98 * (bb - lobe_r) * u(11);  // the lobe's disc stays inside the inscribed circle
-      const double ang = 2.0 * M_PI * u(12);
+      const double ang = 2.0 * std::numbers::pi * u(12);
       r.lobe_x = static_cast<float>(off * std::cos(ang));
       r.lobe_y = static_cast<float>(off * std::sin(ang));
       r.lobe_inv_r2 = static_cast<float>(1.0 / (lobe_r * lobe_r));

@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numbers>
 #include <numeric>
 #include <random>
 #include <thread>
@@ -38,7 +39,7 @@ void NoiseBoundFunctions(double u, double v, int angles, double* slope, double* 
       const double dx = u - i, dy = v - j;
       double m1 = 0.0, m2 = 0.0;
       for (int k = 0; k < angles; ++k) {
-        const double a = 2 * M_PI * k / angles, gx = std::cos(a), gy = std::sin(a), gd = gx * dx + gy * dy;
+        const double a = 2 * std::numbers::pi * k / angles, gx = std::cos(a), gy = std::sin(a), gd = gx * dx + gy * dy;
         m1 = std::max(m1, std::hypot(wx * gd + w * gx, wy * gd + w * gy));
         Eigen::Matrix2d h;
         h << hxx * gd + 2 * wx * gx, hxy * gd + wx * gy + wy * gx, hxy * gd + wx * gy + wy * gx, hyy * gd + 2 * wy * gy;
@@ -257,7 +258,7 @@ TEST(Terrain, PolygonCellsAre10To25MetresAcross) {
     }
     EXPECT_GT(area, 0.0);  // counter-clockwise
     if (!inside) continue;
-    const double diameter = std::sqrt(4.0 * area / M_PI);
+    const double diameter = std::sqrt(4.0 * area / std::numbers::pi);
     EXPECT_GE(diameter, 10.0);
     EXPECT_LE(diameter, 25.0);
     ++checked;
@@ -276,7 +277,7 @@ TEST(Terrain, RockCoverAndPowerLawSizes) {
   std::vector<double> d;
   for (const Rock& r : rocks) {
     ASSERT_TRUE(o.bounds.Contains(r.center.x(), r.center.y()));
-    area += M_PI * r.semi_major_m * r.semi_minor_m;
+    area += std::numbers::pi * r.semi_major_m * r.semi_minor_m;
     d.push_back(2.0 * r.radius_m);
     ASSERT_GE(d.back(), o.rock_diameter_min_m * (1 - 1e-6));
     ASSERT_LE(d.back(), o.rock_diameter_max_m * (1 + 1e-6));
@@ -330,7 +331,7 @@ TEST(Terrain, RocksStandOnTheGround) {
     EXPECT_LT(above, r.height_m + 0.003);
     // Outside the bounding circle it adds nothing.
     const double far = r.semi_major_m * 1.01;
-    for (double a = 0.0; a < 2 * M_PI; a += M_PI / 3) {
+    for (double a = 0.0; a < 2 * std::numbers::pi; a += std::numbers::pi / 3) {
       const double px = x + far * std::cos(a), py = y + far * std::sin(a);
       double others = 0.0;  // unless another rock is there
       for (const Rock& q : t.RocksNear(px, py, 0.0)) others += q.height_m;
@@ -387,16 +388,17 @@ TEST(Terrain, IntersectRayAgreesWithBruteForce) {
       const std::vector<Rock> rocks = t.RocksNear(x, y, 0.5);
       if (rocks.empty()) continue;
       const Rock& r = rocks[static_cast<size_t>(unit(rng) * rocks.size()) % rocks.size()];
-      const double ang = 2 * M_PI * unit(rng), rad = r.semi_minor_m * unit(rng);
+      const double ang = 2 * std::numbers::pi * unit(rng), rad = r.semi_minor_m * unit(rng);
       const Eigen::Vector3d target(r.center.x() + rad * std::cos(ang), r.center.y() + rad * std::sin(ang),
                                    t.SmoothHeight(r.center.x(), r.center.y()) + 0.5 * r.height_m);
-      const double el = (5.0 + 60.0 * unit(rng)) * M_PI / 180, az = 2 * M_PI * unit(rng), dist = 0.3 + 1.2 * unit(rng);
+      const double el = (5.0 + 60.0 * unit(rng)) * std::numbers::pi / 180, az = 2 * std::numbers::pi * unit(rng),
+                   dist = 0.3 + 1.2 * unit(rng);
       dir = -Eigen::Vector3d(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
       origin = target - dist * dir;
     } else {
       // From 0.3–2 m above the ground, 2–80° down (a fifth of them grazing, 2–8°).
-      const double el = (k % 5 == 1 ? 2.0 + 6.0 * unit(rng) : 8.0 + 72.0 * unit(rng)) * M_PI / 180;
-      const double az = 2 * M_PI * unit(rng);
+      const double el = (k % 5 == 1 ? 2.0 + 6.0 * unit(rng) : 8.0 + 72.0 * unit(rng)) * std::numbers::pi / 180;
+      const double az = 2 * std::numbers::pi * unit(rng);
       origin = Eigen::Vector3d(x, y, t.Height(x, y) + 0.3 + 1.7 * unit(rng));
       dir = Eigen::Vector3d(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), -std::sin(el));
     }
@@ -439,7 +441,7 @@ TEST(Terrain, RocksCastShadows) {
   // the ray toward the sun passes below the rock's top above the rock's
   // centre, it must have met the rock, so the point is in its shadow.
   const Terrain t(SmallOptions());
-  const double el = 20.0 * M_PI / 180;
+  const double el = 20.0 * std::numbers::pi / 180;
   const Eigen::Vector3d sun = Lighting20(el);
   const Eigen::Vector2d toward_sun = sun.head<2>().normalized();
   int shadowed = 0, lit = 0;
@@ -474,8 +476,8 @@ TEST(Terrain, LazyTilesAreThreadSafeAndDeterministic) {
   std::mt19937_64 rng(17);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   for (int k = 0; k < 2000; ++k) {
-    const double x = -10 + 60 * unit(rng), y = -20 + 40 * unit(rng), el = (1 + 60 * unit(rng)) * M_PI / 180;
-    const double az = 2 * M_PI * unit(rng);
+    const double x = -10 + 60 * unit(rng), y = -20 + 40 * unit(rng), el = (1 + 60 * unit(rng)) * std::numbers::pi / 180;
+    const double az = 2 * std::numbers::pi * unit(rng);
     origins.emplace_back(x, y, a.SmoothHeight(x, y) + 1.0);
     dirs.emplace_back(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), -std::sin(el));
   }

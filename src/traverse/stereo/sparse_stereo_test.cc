@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <functional>
+#include <numbers>
 #include <random>
 
 #include "traverse/util/error.h"
@@ -20,10 +21,11 @@ class Texture {
  public:
   explicit Texture(uint64_t seed) {
     std::mt19937_64 rng(seed);
-    std::uniform_real_distribution<double> angle(0, 2 * M_PI), wavelength(5.0, 40.0);
+    std::uniform_real_distribution<double> angle(0, 2 * std::numbers::pi), wavelength(5.0, 40.0);
     for (int i = 0; i < 40; ++i) {
-      const double a = angle(rng), k = 2 * M_PI / wavelength(rng);
-      waves_.push_back({k * std::cos(a), k * std::sin(a), angle(rng), 1.0 / (1.0 + 0.02 * (2 * M_PI / k))});
+      const double a = angle(rng), k = 2 * std::numbers::pi / wavelength(rng);
+      waves_.push_back(
+          {k * std::cos(a), k * std::sin(a), angle(rng), 1.0 / (1.0 + 0.02 * (2 * std::numbers::pi / k))});
     }
   }
   double operator()(double x, double y) const {
