@@ -7,12 +7,12 @@
 #include <cstring>
 #include <limits>
 #include <numbers>
-#include <random>
 #include <unordered_map>
 #include <utility>
 
 #include "traverse/util/check.h"
 #include "traverse/util/error.h"
+#include "traverse/util/random.h"
 #include "traverse/util/thread_pool.h"
 
 namespace traverse::sim {
@@ -33,45 +33,12 @@ constexpr double kWaveletHalfWidthPeriods = 1.6;
 // The aperture taper starts at this fraction of max_incidence_deg.
 constexpr double kTaperStart = 0.7;
 
-uint64_t SplitMix64(uint64_t x) {
-  x += 0x9E3779B97F4A7C15ull;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
-  return x ^ (x >> 31);
-}
-
-// Seeded random numbers that are the same with every standard library:
-// mt19937_64 is fully specified; the distributions are done here.
-class Rng {
- public:
-  explicit Rng(uint64_t seed) : engine_(SplitMix64(seed)) {}
-  double Uniform() { return static_cast<double>(engine_() >> 11) * 0x1.0p-53; }
-  double Uniform(double lo, double hi) { return lo + (hi - lo) * Uniform(); }
-  // Box-Muller.
-  double Normal() {
-    if (has_spare_) {
-      has_spare_ = false;
-      return spare_;
-    }
-    double u1 = Uniform();
-    while (u1 <= 0.0) u1 = Uniform();
-    const double u2 = Uniform();
-    const double radius = std::sqrt(-2.0 * std::log(u1));
-    spare_ = radius * std::sin(2.0 * std::numbers::pi * u2);
-    has_spare_ = true;
-    return radius * std::cos(2.0 * std::numbers::pi * u2);
-  }
-
- private:
-  std::mt19937_64 engine_;
-  bool has_spare_ = false;
-  double spare_ = 0.0;
-};
-
-// Independent streams of one seed.
+// Independent random streams of one seed (util/random.h): the engine of
+// stream s, item `index` (the trace number for the noise) is seeded with a
+// hash of (seed, s, index).
 enum class Stream : uint64_t { kDepth = 1, kWedges = 2, kPoints = 3, kNoise = 4 };
-uint64_t StreamSeed(uint64_t seed, Stream stream, uint64_t index = 0) {
-  return SplitMix64(seed ^ SplitMix64(static_cast<uint64_t>(stream) * 0x100000001B3ull + index));
+Rng StreamRng(uint64_t seed, Stream stream, uint64_t index = 0) {
+  return Rng(SplitMix64(SplitMix64(seed ^ SplitMix64(static_cast<uint64_t>(stream) * 0x100000001B3ull + index))));
 }
 
 double Reflection(double v_from, double v_to) { return (v_to - v_from) / (v_to + v_from); }
@@ -433,7 +400,7 @@ SubsurfaceModel::SubsurfaceModel(const Surface& surface, const SubsurfaceOptions
   }
 
   // Slow depth variation: four plane waves, amplitude growing with wavelength.
-  Rng depth_rng(StreamSeed(options_.seed, Stream::kDepth));
+  Rng depth_rng = StreamRng(options_.seed, Stream::kDepth);
   wave_norm_ = 0.0;
   for (const double factor : {1.0, 1.7, 2.9, 4.6}) {
     const double wavelength = factor * options_.active_layer_depth_wavelength_m;
@@ -448,7 +415,7 @@ SubsurfaceModel::SubsurfaceModel(const Surface& surface, const SubsurfaceOptions
   // One wedge per trough; every trough draws its height, in or out of the
   // region, so a wedge does not change with the region.
   if (options_.ice_wedges) {
-    Rng wedge_rng(StreamSeed(options_.seed, Stream::kWedges));
+    Rng wedge_rng = StreamRng(options_.seed, Stream::kWedges);
     const Bounds2d grown{region.x_min - 1.0, region.x_max + 1.0, region.y_min - 1.0, region.y_max + 1.0};
     const std::vector<TroughSegment> troughs = surface.Troughs();
     for (size_t i = 0; i < troughs.size(); ++i) {
@@ -464,7 +431,7 @@ SubsurfaceModel::SubsurfaceModel(const Surface& surface, const SubsurfaceOptions
   const double volume = width * height * (options_.point_depth_max_m - options_.point_depth_min_m);
   const auto count = static_cast<int64_t>(std::llround(options_.point_density_per_m3 * volume));
   TRV_CHECK_LE(count, int64_t{100000000}) << "point reflectors";
-  Rng point_rng(StreamSeed(options_.seed, Stream::kPoints));
+  Rng point_rng = StreamRng(options_.seed, Stream::kPoints);
   points_.reserve(static_cast<size_t>(std::max<int64_t>(count, 0)));
   for (int64_t k = 0; k < count; ++k) {
     const double x = point_rng.Uniform(region.x_min, region.x_max);
@@ -950,7 +917,7 @@ std::vector<double> SynthesizeTrace(const Synthesis& syn, const Eigen::Vector3d&
   // Direct wave and noise.
   if (o.direct_wave_amplitude > 0.0) AddWavelet(syn, 0.0, o.direct_wave_amplitude, &trace);
   if (o.noise_rms > 0.0) {
-    Rng noise(StreamSeed(o.seed, Stream::kNoise, static_cast<uint64_t>(trace_number)));
+    Rng noise = StreamRng(o.seed, Stream::kNoise, static_cast<uint64_t>(trace_number));
     for (double& v : trace) v += o.noise_rms * noise.Normal();
   }
   return trace;

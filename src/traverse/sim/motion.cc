@@ -12,6 +12,7 @@
 #include "traverse/geometry/se3.h"
 #include "traverse/util/check.h"
 #include "traverse/util/error.h"
+#include "traverse/util/random.h"
 
 namespace traverse::sim {
 namespace {
@@ -238,29 +239,6 @@ class RestToRest {
 };
 
 }  // namespace
-
-// ---------------------------------------------------------- NormalSampler
-
-double NormalSampler::operator()() {
-  if (has_spare_) {
-    has_spare_ = false;
-    return spare_;
-  }
-  constexpr double kInv53 = 1.0 / 9007199254740992.0;  // 2^-53
-  const double u1 = (static_cast<double>(engine_() >> 11) + 1.0) * kInv53;  // (0, 1]
-  const double u2 = static_cast<double>(engine_() >> 11) * kInv53;          // [0, 1)
-  const double r = std::sqrt(-2.0 * std::log(u1));
-  spare_ = r * std::sin(2.0 * std::numbers::pi * u2);
-  has_spare_ = true;
-  return r * std::cos(2.0 * std::numbers::pi * u2);
-}
-
-uint64_t NormalSampler::StreamSeed(uint64_t seed, uint64_t stream) {
-  uint64_t z = seed + 0x9E3779B97F4A7C15ull * (stream + 1);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
 
 // ------------------------------------------------------------- PathPiece
 
@@ -559,7 +537,7 @@ Path TargetApproachPath(const Pose2d& start, const Eigen::Vector2d& target, cons
   options.Check();
   if (!target.allFinite()) throw Error("TargetApproachPath", "target", "finite coordinates");
   Path path(start.position, start.heading);
-  NormalSampler noise(NormalSampler::StreamSeed(options.seed, 0));
+  Rng noise(StreamSeed(options.seed, 0));
   for (int step = 0; step < options.max_steps; ++step) {
     const Pose2d pose = path.end();
     const Eigen::Vector2d to = target - pose.position;
@@ -567,7 +545,7 @@ Path TargetApproachPath(const Pose2d& start, const Eigen::Vector2d& target, cons
     const double len = std::min(options.step_length_m, dist - options.standoff_m);
     if (len < 1e-6) break;
     double turn = WrapPi(std::atan2(to.y(), to.x()) - pose.heading);
-    if (options.heading_noise_rad > 0.0) turn += options.heading_noise_rad * noise();
+    if (options.heading_noise_rad > 0.0) turn += options.heading_noise_rad * noise.Normal();
     turn = std::clamp(turn, -options.max_heading_change_rad, options.max_heading_change_rad);
     if (std::abs(turn) < 1e-12) turn = 0.0;
     if (step > 0) path.Stop();

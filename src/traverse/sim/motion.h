@@ -66,7 +66,6 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <memory>
-#include <random>
 #include <vector>
 
 #include "traverse/geometry/rigid3.h"
@@ -74,24 +73,6 @@
 #include "traverse/sim/surface.h"
 
 namespace traverse::sim {
-
-// Standard normal deviates from a seed, the same sequence with every compiler
-// and standard library (std::normal_distribution is implementation-defined;
-// std::mt19937_64's output is fixed by the C++ standard): Box–Muller on
-// 53-bit uniforms. Streams(seed, k) gives decorrelated seeds for the k-th
-// independent stream of one simulation, so changing one noise source never
-// changes the others.
-class NormalSampler {
- public:
-  explicit NormalSampler(uint64_t seed) : engine_(seed) {}
-  double operator()();
-  static uint64_t StreamSeed(uint64_t seed, uint64_t stream);  // SplitMix64 of (seed, stream)
-
- private:
-  std::mt19937_64 engine_;
-  bool has_spare_ = false;
-  double spare_ = 0.0;
-};
 
 // A pose in the ground plane.
 struct Pose2d {

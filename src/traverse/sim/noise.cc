@@ -87,13 +87,6 @@ inline double OctaveWeight(double r) {
 
 }  // namespace
 
-double GaussianFromHash(uint64_t h) {
-  // Two independent 32-bit uniforms in (0, 1].
-  const double u1 = (static_cast<double>(h >> 32) + 1.0) * 0x1.0p-32;
-  const double u2 = static_cast<double>(h & 0xffffffffULL) * 0x1.0p-32;
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
-}
-
 double GradientNoise(double x, double y, uint64_t seed) { return Gradient2(x, y, seed, nullptr); }
 
 NoiseSample GradientNoiseWithGradient(double x, double y, uint64_t seed) {

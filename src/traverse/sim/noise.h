@@ -12,9 +12,9 @@
 //   double max_slope = relief.SlopeBound();            // |∇z| <= this everywhere
 //
 // Methods
-// - Hash: the splitmix64 finaliser (Steele, Lea & Flood, "Fast splittable
-//   pseudorandom number generators", OOPSLA 2014), applied to the seed and
-//   the lattice coordinates.
+// - Hash: the splitmix64 finaliser Mix64 (util/random.h; Steele, Lea &
+//   Flood, "Fast splittable pseudorandom number generators", OOPSLA 2014),
+//   applied to the seed and the lattice coordinates.
 // - Gradient noise: Perlin's "improved noise" (SIGGRAPH 2002): random unit
 //   gradients on the integer lattice, blended with the quintic fade
 //   6t⁵ − 15t⁴ + 10t³, so the noise is C² and zero on the lattice. Gradients
@@ -45,21 +45,16 @@
 
 #include <Eigen/Core>
 
+#include "traverse/util/random.h"
+
 namespace traverse::sim {
 
 inline constexpr double kGradientNoiseValueBound = 0.70711;
 inline constexpr double kGradientNoiseSlopeBound = 2.80;
 inline constexpr double kGradientNoiseCurvatureBound = 12.6;
 
-// splitmix64 finaliser: a bijective 64-bit mix with full avalanche.
-inline uint64_t Mix64(uint64_t z) {
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-  return z ^ (z >> 31);
-}
-
 // Hash of a seed and up to three integer coordinates.
-inline uint64_t HashCoords(uint64_t seed, int64_t i) { return Mix64(seed ^ Mix64(static_cast<uint64_t>(i) + 0x9e3779b97f4a7c15ULL)); }
+inline uint64_t HashCoords(uint64_t seed, int64_t i) { return Mix64(seed ^ SplitMix64(static_cast<uint64_t>(i))); }
 inline uint64_t HashCoords(uint64_t seed, int64_t i, int64_t j) {
   return Mix64(HashCoords(seed, i) ^ (static_cast<uint64_t>(j) * 0xd1b54a32d192ed03ULL));
 }
@@ -68,12 +63,14 @@ inline uint64_t HashCoords(uint64_t seed, int64_t i, int64_t j, int64_t k) {
 }
 
 // Uniform in [0, 1) from the top 53 bits of a hash.
-inline double UnitFromHash(uint64_t h) { return static_cast<double>(h >> 11) * 0x1.0p-53; }
+inline double UnitFromHash(uint64_t h) { return UniformFromBits(h); }
 // The k-th uniform [0, 1) drawn from one hash (k = 0, 1, 2, ...), for several
 // independent values per lattice cell.
-inline double UnitFromHash(uint64_t h, int k) { return UnitFromHash(Mix64(h + 0x632be59bd9b4e019ULL * static_cast<uint64_t>(k + 1))); }
-// Standard normal from a hash (Box–Muller on two independent uniforms).
-double GaussianFromHash(uint64_t h);
+inline double UnitFromHash(uint64_t h, int k) {
+  return UniformFromBits(Mix64(h + 0x632be59bd9b4e019ULL * static_cast<uint64_t>(k + 1)));
+}
+// Standard normals from a hash: NormalFromHash32 (util/random.h), one hash
+// split into two 32-bit uniforms; the terrain and the renderer use it.
 
 // Value and gradient (d/dx, d/dy) of a scalar field.
 struct NoiseSample {

@@ -13,6 +13,7 @@
 #include "traverse/util/check.h"
 #include "traverse/util/error.h"
 #include "traverse/util/options.h"
+#include "traverse/util/random.h"
 #include "traverse/util/thread_pool.h"
 
 namespace traverse::sim {
@@ -28,23 +29,16 @@ constexpr double kShadowRayOffsetM = 0.005;
 constexpr double kShadowTopPadM = 0.25;
 
 // ---------------------------------------------------------------------------
-// Deterministic noise: a counter-based generator (SplitMix64 finaliser) gives
-// every pixel its own normal deviate from (seed, product, pixel index), so the
-// products do not depend on the thread count or the order of evaluation.
+// Deterministic noise: counter-based (util/random.h), every pixel and sample
+// gets its own deviates from a hash of (seed, stream, index), so the products
+// do not depend on the thread count or the order of evaluation.
 
-uint64_t Mix64(uint64_t z) {
-  z += 0x9e3779b97f4a7c15ULL;
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-  return z ^ (z >> 31);
+uint64_t CounterHash(uint64_t seed, uint64_t stream, uint64_t index) {
+  return SplitMix64(seed ^ SplitMix64(stream ^ SplitMix64(index)));
 }
 
 double StandardNormal(uint64_t seed, uint64_t stream, uint64_t index) {
-  const uint64_t h1 = Mix64(seed ^ Mix64(stream ^ Mix64(index)));
-  const uint64_t h2 = Mix64(h1);
-  const double u1 = (static_cast<double>(h1 >> 11) + 0.5) * 0x1.0p-53;  // (0, 1)
-  const double u2 = static_cast<double>(h2 >> 11) * 0x1.0p-53;          // [0, 1)
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);  // Box–Muller
+  return NormalFromHash(CounterHash(seed, stream, index));
 }
 
 // Unit vector toward the sun from its elevation and compass azimuth (clockwise
@@ -100,7 +94,7 @@ OrbitalGrid SnappedGrid(const Bounds2d& map_box, double pixel) {
 }
 
 double Uniform01(uint64_t seed, uint64_t stream, uint64_t index) {
-  return static_cast<double>(Mix64(seed ^ Mix64(stream ^ Mix64(index))) >> 11) * 0x1.0p-53;
+  return UniformFromBits(CounterHash(seed, stream, index));
 }
 
 // Visits the n × n stratified samples of pixel (i, j) of `grid`, as

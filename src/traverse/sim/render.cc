@@ -268,7 +268,7 @@ RenderedImage Render(const Surface& surface, const PinholeCamera& camera, const 
       double dn = scale * in[u] + options.illumination_offset_dn;
       double var = options.read_noise_dn * options.read_noise_dn;
       if (options.electrons_per_dn > 0.0) var += std::max(dn, 0.0) / options.electrons_per_dn;
-      if (var > 0.0) dn += std::sqrt(var) * GaussianFromHash(HashCoords(frame_seed, u, v));
+      if (var > 0.0) dn += std::sqrt(var) * NormalFromHash32(HashCoords(frame_seed, u, v));
       out[u] = static_cast<uint8_t>(std::clamp(std::lround(dn), 0L, 255L));
       depth[u] = centre[static_cast<size_t>(v) * width + u].depth;
     }

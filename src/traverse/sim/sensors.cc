@@ -6,6 +6,7 @@
 #include <numbers>
 
 #include "traverse/util/error.h"
+#include "traverse/util/random.h"
 #include "traverse/util/thread_pool.h"
 
 namespace traverse::sim {
@@ -21,7 +22,7 @@ void CheckInterval(const char* owner, const char* field, double v, double lo, do
   }
 }
 
-// Independent noise streams of one simulation (NormalSampler::StreamSeed).
+// Independent noise streams of one simulation (StreamSeed, util/random.h).
 enum Stream : uint64_t {
   kGyroWhite = 1,
   kAccelWhite,
@@ -33,8 +34,8 @@ enum Stream : uint64_t {
   kRightWheel,
 };
 
-Eigen::Vector3d Draw3(NormalSampler& n) {
-  const double x = n(), y = n(), z = n();
+Eigen::Vector3d Draw3(Rng& n) {
+  const double x = n.Normal(), y = n.Normal(), z = n.Normal();
   return {x, y, z};
 }
 
@@ -102,12 +103,12 @@ ImuSimulation SimulateImu(const Motion& motion, const ImuOptions& options) {
   out.config = options.Config();
   const double dt = 1.0 / options.rate_hz;
   const double sqrt_rate = std::sqrt(options.rate_hz), sqrt_dt = std::sqrt(dt);
-  NormalSampler gyro_white(NormalSampler::StreamSeed(options.seed, kGyroWhite));
-  NormalSampler accel_white(NormalSampler::StreamSeed(options.seed, kAccelWhite));
-  NormalSampler gyro_walk(NormalSampler::StreamSeed(options.seed, kGyroWalk));
-  NormalSampler accel_walk(NormalSampler::StreamSeed(options.seed, kAccelWalk));
-  NormalSampler gyro_turn_on(NormalSampler::StreamSeed(options.seed, kGyroTurnOn));
-  NormalSampler accel_turn_on(NormalSampler::StreamSeed(options.seed, kAccelTurnOn));
+  Rng gyro_white(StreamSeed(options.seed, kGyroWhite));
+  Rng accel_white(StreamSeed(options.seed, kAccelWhite));
+  Rng gyro_walk(StreamSeed(options.seed, kGyroWalk));
+  Rng accel_walk(StreamSeed(options.seed, kAccelWalk));
+  Rng gyro_turn_on(StreamSeed(options.seed, kGyroTurnOn));
+  Rng accel_turn_on(StreamSeed(options.seed, kAccelTurnOn));
   Eigen::Vector3d bg = options.gyro_bias + options.gyro_bias_std * Draw3(gyro_turn_on);
   Eigen::Vector3d ba = options.accel_bias + options.accel_bias_std * Draw3(accel_turn_on);
 
@@ -159,8 +160,8 @@ WheelSimulation SimulateWheels(const Motion& motion, const WheelOptions& options
   options.Check();
   WheelSimulation out;
   out.config = options.Config();
-  NormalSampler left_noise(NormalSampler::StreamSeed(options.seed, kLeftWheel));
-  NormalSampler right_noise(NormalSampler::StreamSeed(options.seed, kRightWheel));
+  Rng left_noise(StreamSeed(options.seed, kLeftWheel));
+  Rng right_noise(StreamSeed(options.seed, kRightWheel));
   const double half_track = 0.5 * options.track_width_m;
   const double tick = options.ticks_per_revolution > 0 ? 2.0 * std::numbers::pi / options.ticks_per_revolution : 0.0;
   auto read = [&](double angle) { return tick > 0.0 ? std::round(angle / tick) * tick : angle; };
@@ -180,13 +181,13 @@ WheelSimulation SimulateWheels(const Motion& motion, const WheelOptions& options
       const double dl = (w.forward_m - half_track * w.yaw_rad) / options.wheel_radius_m;
       const double dr = (w.forward_m + half_track * w.yaw_rad) / options.wheel_radius_m;
       const double q = options.angle_walk_rad_per_sqrt_rad;
-      const double nl = left_noise(), nr = right_noise();
+      const double nl = left_noise.Normal(), nr = right_noise.Normal();
       left += dl + q * std::sqrt(std::abs(dl)) * nl;
       right += dr + q * std::sqrt(std::abs(dr)) * nr;
     }
     WheelSample s;
     s.t = times[k];
-    const double el = left_noise(), er = right_noise();
+    const double el = left_noise.Normal(), er = right_noise.Normal();
     s.left_rad = read(left + options.angle_noise_rad * el);
     s.right_rad = read(right + options.angle_noise_rad * er);
     out.samples.push_back(s);

@@ -811,7 +811,7 @@ void Terrain::AppendCandidates(int size_class, int64_t ci, int64_t cj, std::vect
   // Poisson count by inversion of the CDF (λ is ~15 per cell by default).
   int count = 0;
   if (lambda > 200.0) {
-    count = std::max(0, static_cast<int>(std::lround(lambda + std::sqrt(lambda) * GaussianFromHash(hc))));
+    count = std::max(0, static_cast<int>(std::lround(lambda + std::sqrt(lambda) * NormalFromHash32(hc))));
   } else {
     const double u = UnitFromHash(hc);
     double p = std::exp(-lambda), cdf = p;
@@ -866,7 +866,7 @@ void Terrain::AppendCandidates(int size_class, int64_t ci, int64_t cj, std::vect
       lobe_curv = r.lobe_h * kTroughK2 * static_cast<double>(r.lobe_inv_r2);
     }
     r.albedo = static_cast<float>(std::clamp(
-        o.rock_albedo * std::exp(o.rock_albedo_spread * GaussianFromHash(Mix64(h ^ 0xa1b2c3d4ULL))), 0.03, 0.9));
+        o.rock_albedo * std::exp(o.rock_albedo_spread * NormalFromHash32(Mix64(h ^ 0xa1b2c3d4ULL))), 0.03, 0.9));
     // Bounds from the stored values, rounded up.
     const double tilt = std::hypot(static_cast<double>(r.tilt_x), static_cast<double>(r.tilt_y));
     const double k1 = k.k1[static_cast<size_t>(r.shape)], k2 = k.k2[static_cast<size_t>(r.shape)];
