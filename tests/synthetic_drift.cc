@@ -2,17 +2,16 @@
 
 #include <cmath>
 #include <numbers>
-#include <random>
 
 #include "traverse/geometry/se3.h"
+#include "traverse/util/random.h"
 
 namespace traverse {
 
 Trajectory ApplyDrift(const Trajectory& groundtruth, const DriftModel& model) {
   Trajectory out;
   if (groundtruth.empty()) return out;
-  std::mt19937_64 rng(model.seed);
-  std::normal_distribution<double> normal(0.0, 1.0);
+  Rng rng(model.seed);  // the same noise with every standard library
   constexpr double kDegToRad = std::numbers::pi / 180.0;
 
   Rigid3d pose = groundtruth.front().pose;
@@ -26,8 +25,8 @@ Trajectory ApplyDrift(const Trajectory& groundtruth, const DriftModel& model) {
     if (model.translation_noise_m_per_sqrt_m > 0.0 || model.rotation_noise_deg_per_sqrt_m > 0.0) {
       const double s = std::sqrt(length);
       Vector6d xi;
-      for (int k = 0; k < 3; ++k) xi(k) = model.translation_noise_m_per_sqrt_m * s * normal(rng);
-      for (int k = 3; k < 6; ++k) xi(k) = model.rotation_noise_deg_per_sqrt_m * kDegToRad * s * normal(rng);
+      for (int k = 0; k < 3; ++k) xi(k) = model.translation_noise_m_per_sqrt_m * s * rng.Normal();
+      for (int k = 3; k < 6; ++k) xi(k) = model.rotation_noise_deg_per_sqrt_m * kDegToRad * s * rng.Normal();
       corrupted = corrupted * ExpSE3(xi);
     }
     pose = pose * corrupted;

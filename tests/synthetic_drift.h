@@ -4,9 +4,10 @@
 // Each relative motion between consecutive poses (body frame) is corrupted:
 // its translation is scaled by (1 + scale_error), a heading (yaw about body z)
 // bias proportional to the distance of the step is added, plus seeded random
-// walk noise in translation and rotation; the corrupted steps are composed
-// again from the first pose. With only scale_error set, the estimate is
-// exactly p_est = p0 + (1 + s) (p_gt - p0) — the closed form tests use.
+// walk noise in translation and rotation (util/random.h: the same with every
+// standard library); the corrupted steps are composed again from the first
+// pose. With only scale_error set, the estimate is exactly
+// p_est = p0 + (1 + s) (p_gt - p0) — the closed form tests use.
 #pragma once
 
 #include <cstdint>

@@ -6,7 +6,6 @@
 #include <cmath>
 #include <numbers>
 #include <opencv2/imgcodecs.hpp>
-#include <random>
 
 #include "traverse/io/json_file.h"
 #include "traverse/io/trajectory_io.h"
@@ -15,6 +14,7 @@
 #include "traverse/util/error.h"
 #include "traverse/util/log.h"
 #include "traverse/util/progress.h"
+#include "traverse/util/random.h"
 
 namespace traverse::sim {
 namespace {
@@ -89,14 +89,14 @@ void WriteImage(const std::filesystem::path& path, const cv::Mat& image) {
 }
 
 // Seeded per-frame illumination change: gain 1 + a·u, offset 5a·v DN with
-// u, v uniform in [-1, 1], independent per frame (the hardest case for
-// methods that compare intensities between frames).
+// u, v uniform in [-1, 1), independent per frame (the hardest case for
+// methods that compare intensities between frames). The same with every
+// standard library (util/random.h).
 std::pair<double, double> Illumination(const Scenario& s, int64_t frame) {
   if (s.illumination_change <= 0) return {1.0, 0.0};
-  std::mt19937_64 rng(s.seed * 1000003ULL + static_cast<uint64_t>(frame) * 7919ULL + 17);
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  const double gain = 1.0 + s.illumination_change * u(rng);
-  const double offset = 5.0 * s.illumination_change * u(rng);
+  Rng rng(s.seed * 1000003ULL + static_cast<uint64_t>(frame) * 7919ULL + 17);
+  const double gain = 1.0 + s.illumination_change * rng.Uniform(-1.0, 1.0);
+  const double offset = 5.0 * s.illumination_change * rng.Uniform(-1.0, 1.0);
   return {gain, offset};
 }
 

@@ -11,14 +11,21 @@
 #include <cmath>
 #include <numbers>
 #include <numeric>
-#include <random>
 #include <thread>
 #include <vector>
 
 #include "traverse/util/error.h"
+#include "traverse/util/random.h"
 
 namespace traverse::sim {
 namespace {
+
+// Uniform in [lo, hi), called like a std distribution (u(rng)) but the same
+// with every standard library.
+struct UniformReal {
+  double lo, hi;
+  double operator()(Rng& rng) const { return rng.Uniform(lo, hi); }
+};
 
 // ---------------------------------------------------------------------------
 // Noise.
@@ -52,8 +59,8 @@ void NoiseBoundFunctions(double u, double v, int angles, double* slope, double* 
 }
 
 TEST(TerrainNoise, BoundConstantsCoverTheBoundFunctions) {
-  std::mt19937_64 rng(11);
-  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  Rng rng(11);
+  const UniformReal unit{0.0, 1.0};
   double slope_max = 0.0, curvature_max = 0.0;
   for (int k = 0; k < 1500; ++k) {
     double s, c;
@@ -69,8 +76,8 @@ TEST(TerrainNoise, BoundConstantsCoverTheBoundFunctions) {
 }
 
 TEST(TerrainNoise, ValueGradientAndHessianWithinBounds) {
-  std::mt19937_64 rng(12);
-  std::uniform_real_distribution<double> coord(-500.0, 500.0);
+  Rng rng(12);
+  const UniformReal coord{-500.0, 500.0};
   constexpr double h = 1e-5;
   for (int k = 0; k < 20000; ++k) {
     const double x = coord(rng), y = coord(rng);
@@ -95,8 +102,8 @@ TEST(TerrainNoise, ValueGradientAndHessianWithinBounds) {
 TEST(TerrainNoise, FbmIsDeterministicAndBounded) {
   const FbmOptions options{.wavelength_m = 0.3, .octaves = 5, .lacunarity = 2.1, .gain = 0.55, .amplitude = 0.02};
   const Fbm a(options, 5), b(options, 5), c(options, 6);
-  std::mt19937_64 rng(13);
-  std::uniform_real_distribution<double> coord(-100.0, 100.0);
+  Rng rng(13);
+  const UniformReal coord{-100.0, 100.0};
   int differ = 0;
   for (int k = 0; k < 5000; ++k) {
     const double x = coord(rng), y = coord(rng);
@@ -157,8 +164,8 @@ TEST(Terrain, SameSeedSameSurfaceOtherSeedOther) {
   const Terrain a(o), b(o);
   o.seed = 2;
   const Terrain c(o);
-  std::mt19937_64 rng(14);
-  std::uniform_real_distribution<double> ux(-20.0, 60.0), uy(-30.0, 30.0);
+  Rng rng(14);
+  const UniformReal ux{-20.0, 60.0}, uy{-30.0, 30.0};
   int differ = 0;
   for (int k = 0; k < 3000; ++k) {
     const double x = ux(rng), y = uy(rng);
@@ -179,8 +186,8 @@ TEST(Terrain, SameSeedSameSurfaceOtherSeedOther) {
 
 TEST(Terrain, GradientsAreTheDerivativesAndBoundsHold) {
   const Terrain t(SmallOptions());
-  std::mt19937_64 rng(15);
-  std::uniform_real_distribution<double> ux(-20.0, 60.0), uy(-30.0, 30.0);
+  Rng rng(15);
+  const UniformReal ux{-20.0, 60.0}, uy{-30.0, 30.0};
   constexpr double h = 1e-6;
   for (int k = 0; k < 3000; ++k) {
     const double x = ux(rng), y = uy(rng);
@@ -377,8 +384,8 @@ std::optional<double> BruteForce(const Terrain& t, const Eigen::Vector3d& o, con
 TEST(Terrain, IntersectRayAgreesWithBruteForce) {
   const TerrainOptions o = SmallOptions();
   const Terrain t(o);
-  std::mt19937_64 rng(16);
-  std::uniform_real_distribution<double> ux(-10.0, 50.0), uy(-20.0, 20.0), unit(0.0, 1.0);
+  Rng rng(16);
+  const UniformReal ux{-10.0, 50.0}, uy{-20.0, 20.0}, unit{0.0, 1.0};
   int hits = 0, rock_hits = 0;
   for (int k = 0; k < 500; ++k) {
     const double x = ux(rng), y = uy(rng);
@@ -473,8 +480,8 @@ TEST(Terrain, LazyTilesAreThreadSafeAndDeterministic) {
   const TerrainOptions o = SmallOptions();
   const Terrain a(o), b(o);
   std::vector<Eigen::Vector3d> origins, dirs;
-  std::mt19937_64 rng(17);
-  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  Rng rng(17);
+  const UniformReal unit{0.0, 1.0};
   for (int k = 0; k < 2000; ++k) {
     const double x = -10 + 60 * unit(rng), y = -20 + 40 * unit(rng), el = (1 + 60 * unit(rng)) * std::numbers::pi / 180;
     const double az = 2 * std::numbers::pi * unit(rng);
@@ -505,8 +512,8 @@ TEST(Terrain, FlatKindIsFlatWithinAMillimetre) {
   const Terrain t(o);
   EXPECT_TRUE(t.Troughs().empty());
   EXPECT_TRUE(t.Rocks().empty());
-  std::mt19937_64 rng(18);
-  std::uniform_real_distribution<double> ux(-20.0, 60.0), uy(-30.0, 30.0);
+  Rng rng(18);
+  const UniformReal ux{-20.0, 60.0}, uy{-30.0, 30.0};
   double lo = 1e9, hi = -1e9;
   for (int k = 0; k < 20000; ++k) {
     const double x = ux(rng), y = uy(rng);
