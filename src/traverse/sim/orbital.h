@@ -56,10 +56,7 @@
 
 #include "traverse/io/geotiff.h"
 #include "traverse/sim/surface.h"
-
-namespace traverse {
-class OptionsBinder;
-}
+#include "traverse/util/options.h"
 
 namespace traverse::sim {
 
