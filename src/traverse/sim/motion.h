@@ -3,7 +3,7 @@
 // wheel slip model.
 //
 //   Path path({0.0, 0.0}, 0.0);                       // start at the site origin, facing east
-//   path.Straight(5.0).ArcWithTransitions(2.0, M_PI / 2, 0.5).Straight(3.0);
+//   path.Straight(5.0).ArcWithTransitions(2.0, std::numbers::pi / 2, 0.5).Straight(3.0);
 //   MotionOptions options;
 //   options.speed.cruise_speed_mps = 0.1;
 //   Motion motion(terrain, path, options);            // terrain must outlive motion
@@ -66,7 +66,6 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <memory>
-#include <random>
 #include <vector>
 
 #include "traverse/geometry/rigid3.h"
@@ -74,24 +73,6 @@
 #include "traverse/sim/surface.h"
 
 namespace traverse::sim {
-
-// Standard normal deviates from a seed, the same sequence with every compiler
-// and standard library (std::normal_distribution is implementation-defined;
-// std::mt19937_64's output is fixed by the C++ standard): Box–Muller on
-// 53-bit uniforms. Streams(seed, k) gives decorrelated seeds for the k-th
-// independent stream of one simulation, so changing one noise source never
-// changes the others.
-class NormalSampler {
- public:
-  explicit NormalSampler(uint64_t seed) : engine_(seed) {}
-  double operator()();
-  static uint64_t StreamSeed(uint64_t seed, uint64_t stream);  // SplitMix64 of (seed, stream)
-
- private:
-  std::mt19937_64 engine_;
-  bool has_spare_ = false;
-  double spare_ = 0.0;
-};
 
 // A pose in the ground plane.
 struct Pose2d {

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numbers>
 #include <vector>
 
 #include <fmt/format.h>
@@ -156,7 +157,7 @@ void RenderOptions::Check() const {
 
 double SkyRadiance(const Lighting& lighting, const Eigen::Vector3d& dir, uint64_t seed) {
   const double up = std::clamp(dir.z(), 0.0, 1.0);
-  const double e = std::asin(up) / (0.5 * M_PI);  // 0 at the horizon, 1 at the zenith
+  const double e = std::asin(up) / (0.5 * std::numbers::pi);  // 0 at the horizon, 1 at the zenith
   double l = lighting.sky_radiance_zenith + (lighting.sky_radiance_horizon - lighting.sky_radiance_zenith) *
                                                 (1.0 - e) * (1.0 - e);
   // Sun glow and haze: smooth functions of the direction.
@@ -267,7 +268,7 @@ RenderedImage Render(const Surface& surface, const PinholeCamera& camera, const 
       double dn = scale * in[u] + options.illumination_offset_dn;
       double var = options.read_noise_dn * options.read_noise_dn;
       if (options.electrons_per_dn > 0.0) var += std::max(dn, 0.0) / options.electrons_per_dn;
-      if (var > 0.0) dn += std::sqrt(var) * GaussianFromHash(HashCoords(frame_seed, u, v));
+      if (var > 0.0) dn += std::sqrt(var) * NormalFromHash32(HashCoords(frame_seed, u, v));
       out[u] = static_cast<uint8_t>(std::clamp(std::lround(dn), 0L, 255L));
       depth[u] = centre[static_cast<size_t>(v) * width + u].depth;
     }

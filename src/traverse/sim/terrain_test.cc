@@ -9,15 +9,23 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numbers>
 #include <numeric>
-#include <random>
 #include <thread>
 #include <vector>
 
 #include "traverse/util/error.h"
+#include "traverse/util/random.h"
 
 namespace traverse::sim {
 namespace {
+
+// Uniform in [lo, hi), called like a std distribution (u(rng)) but the same
+// with every standard library.
+struct UniformReal {
+  double lo, hi;
+  double operator()(Rng& rng) const { return rng.Uniform(lo, hi); }
+};
 
 // ---------------------------------------------------------------------------
 // Noise.
@@ -38,7 +46,7 @@ void NoiseBoundFunctions(double u, double v, int angles, double* slope, double* 
       const double dx = u - i, dy = v - j;
       double m1 = 0.0, m2 = 0.0;
       for (int k = 0; k < angles; ++k) {
-        const double a = 2 * M_PI * k / angles, gx = std::cos(a), gy = std::sin(a), gd = gx * dx + gy * dy;
+        const double a = 2 * std::numbers::pi * k / angles, gx = std::cos(a), gy = std::sin(a), gd = gx * dx + gy * dy;
         m1 = std::max(m1, std::hypot(wx * gd + w * gx, wy * gd + w * gy));
         Eigen::Matrix2d h;
         h << hxx * gd + 2 * wx * gx, hxy * gd + wx * gy + wy * gx, hxy * gd + wx * gy + wy * gx, hyy * gd + 2 * wy * gy;
@@ -51,8 +59,8 @@ void NoiseBoundFunctions(double u, double v, int angles, double* slope, double* 
 }
 
 TEST(TerrainNoise, BoundConstantsCoverTheBoundFunctions) {
-  std::mt19937_64 rng(11);
-  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  Rng rng(11);
+  const UniformReal unit{0.0, 1.0};
   double slope_max = 0.0, curvature_max = 0.0;
   for (int k = 0; k < 1500; ++k) {
     double s, c;
@@ -68,8 +76,8 @@ TEST(TerrainNoise, BoundConstantsCoverTheBoundFunctions) {
 }
 
 TEST(TerrainNoise, ValueGradientAndHessianWithinBounds) {
-  std::mt19937_64 rng(12);
-  std::uniform_real_distribution<double> coord(-500.0, 500.0);
+  Rng rng(12);
+  const UniformReal coord{-500.0, 500.0};
   constexpr double h = 1e-5;
   for (int k = 0; k < 20000; ++k) {
     const double x = coord(rng), y = coord(rng);
@@ -94,8 +102,8 @@ TEST(TerrainNoise, ValueGradientAndHessianWithinBounds) {
 TEST(TerrainNoise, FbmIsDeterministicAndBounded) {
   const FbmOptions options{.wavelength_m = 0.3, .octaves = 5, .lacunarity = 2.1, .gain = 0.55, .amplitude = 0.02};
   const Fbm a(options, 5), b(options, 5), c(options, 6);
-  std::mt19937_64 rng(13);
-  std::uniform_real_distribution<double> coord(-100.0, 100.0);
+  Rng rng(13);
+  const UniformReal coord{-100.0, 100.0};
   int differ = 0;
   for (int k = 0; k < 5000; ++k) {
     const double x = coord(rng), y = coord(rng);
@@ -156,8 +164,8 @@ TEST(Terrain, SameSeedSameSurfaceOtherSeedOther) {
   const Terrain a(o), b(o);
   o.seed = 2;
   const Terrain c(o);
-  std::mt19937_64 rng(14);
-  std::uniform_real_distribution<double> ux(-20.0, 60.0), uy(-30.0, 30.0);
+  Rng rng(14);
+  const UniformReal ux{-20.0, 60.0}, uy{-30.0, 30.0};
   int differ = 0;
   for (int k = 0; k < 3000; ++k) {
     const double x = ux(rng), y = uy(rng);
@@ -178,8 +186,8 @@ TEST(Terrain, SameSeedSameSurfaceOtherSeedOther) {
 
 TEST(Terrain, GradientsAreTheDerivativesAndBoundsHold) {
   const Terrain t(SmallOptions());
-  std::mt19937_64 rng(15);
-  std::uniform_real_distribution<double> ux(-20.0, 60.0), uy(-30.0, 30.0);
+  Rng rng(15);
+  const UniformReal ux{-20.0, 60.0}, uy{-30.0, 30.0};
   constexpr double h = 1e-6;
   for (int k = 0; k < 3000; ++k) {
     const double x = ux(rng), y = uy(rng);
@@ -257,7 +265,7 @@ TEST(Terrain, PolygonCellsAre10To25MetresAcross) {
     }
     EXPECT_GT(area, 0.0);  // counter-clockwise
     if (!inside) continue;
-    const double diameter = std::sqrt(4.0 * area / M_PI);
+    const double diameter = std::sqrt(4.0 * area / std::numbers::pi);
     EXPECT_GE(diameter, 10.0);
     EXPECT_LE(diameter, 25.0);
     ++checked;
@@ -276,7 +284,7 @@ TEST(Terrain, RockCoverAndPowerLawSizes) {
   std::vector<double> d;
   for (const Rock& r : rocks) {
     ASSERT_TRUE(o.bounds.Contains(r.center.x(), r.center.y()));
-    area += M_PI * r.semi_major_m * r.semi_minor_m;
+    area += std::numbers::pi * r.semi_major_m * r.semi_minor_m;
     d.push_back(2.0 * r.radius_m);
     ASSERT_GE(d.back(), o.rock_diameter_min_m * (1 - 1e-6));
     ASSERT_LE(d.back(), o.rock_diameter_max_m * (1 + 1e-6));
@@ -330,7 +338,7 @@ TEST(Terrain, RocksStandOnTheGround) {
     EXPECT_LT(above, r.height_m + 0.003);
     // Outside the bounding circle it adds nothing.
     const double far = r.semi_major_m * 1.01;
-    for (double a = 0.0; a < 2 * M_PI; a += M_PI / 3) {
+    for (double a = 0.0; a < 2 * std::numbers::pi; a += std::numbers::pi / 3) {
       const double px = x + far * std::cos(a), py = y + far * std::sin(a);
       double others = 0.0;  // unless another rock is there
       for (const Rock& q : t.RocksNear(px, py, 0.0)) others += q.height_m;
@@ -376,8 +384,8 @@ std::optional<double> BruteForce(const Terrain& t, const Eigen::Vector3d& o, con
 TEST(Terrain, IntersectRayAgreesWithBruteForce) {
   const TerrainOptions o = SmallOptions();
   const Terrain t(o);
-  std::mt19937_64 rng(16);
-  std::uniform_real_distribution<double> ux(-10.0, 50.0), uy(-20.0, 20.0), unit(0.0, 1.0);
+  Rng rng(16);
+  const UniformReal ux{-10.0, 50.0}, uy{-20.0, 20.0}, unit{0.0, 1.0};
   int hits = 0, rock_hits = 0;
   for (int k = 0; k < 500; ++k) {
     const double x = ux(rng), y = uy(rng);
@@ -387,16 +395,17 @@ TEST(Terrain, IntersectRayAgreesWithBruteForce) {
       const std::vector<Rock> rocks = t.RocksNear(x, y, 0.5);
       if (rocks.empty()) continue;
       const Rock& r = rocks[static_cast<size_t>(unit(rng) * rocks.size()) % rocks.size()];
-      const double ang = 2 * M_PI * unit(rng), rad = r.semi_minor_m * unit(rng);
+      const double ang = 2 * std::numbers::pi * unit(rng), rad = r.semi_minor_m * unit(rng);
       const Eigen::Vector3d target(r.center.x() + rad * std::cos(ang), r.center.y() + rad * std::sin(ang),
                                    t.SmoothHeight(r.center.x(), r.center.y()) + 0.5 * r.height_m);
-      const double el = (5.0 + 60.0 * unit(rng)) * M_PI / 180, az = 2 * M_PI * unit(rng), dist = 0.3 + 1.2 * unit(rng);
+      const double el = (5.0 + 60.0 * unit(rng)) * std::numbers::pi / 180, az = 2 * std::numbers::pi * unit(rng),
+                   dist = 0.3 + 1.2 * unit(rng);
       dir = -Eigen::Vector3d(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
       origin = target - dist * dir;
     } else {
       // From 0.3–2 m above the ground, 2–80° down (a fifth of them grazing, 2–8°).
-      const double el = (k % 5 == 1 ? 2.0 + 6.0 * unit(rng) : 8.0 + 72.0 * unit(rng)) * M_PI / 180;
-      const double az = 2 * M_PI * unit(rng);
+      const double el = (k % 5 == 1 ? 2.0 + 6.0 * unit(rng) : 8.0 + 72.0 * unit(rng)) * std::numbers::pi / 180;
+      const double az = 2 * std::numbers::pi * unit(rng);
       origin = Eigen::Vector3d(x, y, t.Height(x, y) + 0.3 + 1.7 * unit(rng));
       dir = Eigen::Vector3d(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), -std::sin(el));
     }
@@ -439,7 +448,7 @@ TEST(Terrain, RocksCastShadows) {
   // the ray toward the sun passes below the rock's top above the rock's
   // centre, it must have met the rock, so the point is in its shadow.
   const Terrain t(SmallOptions());
-  const double el = 20.0 * M_PI / 180;
+  const double el = 20.0 * std::numbers::pi / 180;
   const Eigen::Vector3d sun = Lighting20(el);
   const Eigen::Vector2d toward_sun = sun.head<2>().normalized();
   int shadowed = 0, lit = 0;
@@ -471,11 +480,11 @@ TEST(Terrain, LazyTilesAreThreadSafeAndDeterministic) {
   const TerrainOptions o = SmallOptions();
   const Terrain a(o), b(o);
   std::vector<Eigen::Vector3d> origins, dirs;
-  std::mt19937_64 rng(17);
-  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  Rng rng(17);
+  const UniformReal unit{0.0, 1.0};
   for (int k = 0; k < 2000; ++k) {
-    const double x = -10 + 60 * unit(rng), y = -20 + 40 * unit(rng), el = (1 + 60 * unit(rng)) * M_PI / 180;
-    const double az = 2 * M_PI * unit(rng);
+    const double x = -10 + 60 * unit(rng), y = -20 + 40 * unit(rng), el = (1 + 60 * unit(rng)) * std::numbers::pi / 180;
+    const double az = 2 * std::numbers::pi * unit(rng);
     origins.emplace_back(x, y, a.SmoothHeight(x, y) + 1.0);
     dirs.emplace_back(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), -std::sin(el));
   }
@@ -503,8 +512,8 @@ TEST(Terrain, FlatKindIsFlatWithinAMillimetre) {
   const Terrain t(o);
   EXPECT_TRUE(t.Troughs().empty());
   EXPECT_TRUE(t.Rocks().empty());
-  std::mt19937_64 rng(18);
-  std::uniform_real_distribution<double> ux(-20.0, 60.0), uy(-30.0, 30.0);
+  Rng rng(18);
+  const UniformReal ux{-20.0, 60.0}, uy{-30.0, 30.0};
   double lo = 1e9, hi = -1e9;
   for (int k = 0; k < 20000; ++k) {
     const double x = ux(rng), y = uy(rng);
