@@ -1,6 +1,7 @@
 traverse_module(geometry
   SRCS
     covariance.cc
+    ransac.cc
     rigid3.cc
     se3.cc
     trajectory.cc
@@ -8,4 +9,5 @@ traverse_module(geometry
     traverse_util Eigen3::Eigen
   TESTS
     geometry_test.cc
+    ransac_test.cc
 )
