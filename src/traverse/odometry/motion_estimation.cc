@@ -8,8 +8,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <random>
 
+#include "traverse/geometry/ransac.h"
 #include "traverse/geometry/se3.h"
 #include "traverse/io/devon.h"
 #include "traverse/util/check.h"
@@ -20,23 +20,6 @@ namespace traverse {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-
-// Uniform integer in [0, n) from a 64-bit generator, by Lemire's multiply-and-
-// reject ("Fast random integer generation in an interval", 2019). Unlike
-// std::uniform_int_distribution its output is the same on every standard
-// library, so RANSAC is reproducible across compilers for a given seed.
-uint64_t UniformIndex(std::mt19937_64& rng, uint64_t n) {
-  unsigned __int128 m = static_cast<unsigned __int128>(rng()) * n;
-  uint64_t low = static_cast<uint64_t>(m);
-  if (low < n) {
-    const uint64_t threshold = (0 - n) % n;
-    while (low < threshold) {
-      m = static_cast<unsigned __int128>(rng()) * n;
-      low = static_cast<uint64_t>(m);
-    }
-  }
-  return static_cast<uint64_t>(m >> 64);
-}
 
 // Inverse of a symmetric 3×3 matrix by cofactors (its upper triangle is
 // read); false unless it is positive definite by Sylvester's criterion. In
@@ -108,22 +91,31 @@ bool PairIsRigid(const Eigen::Vector3d& p1i, const Eigen::Matrix3d& c1i, const E
   return diff * diff <= gate_chi2_1 * var;
 }
 
-// Gates every correspondence under `t`: mask[i] = εᵢᵀ Wᵢ εᵢ ≤ threshold.
-// Returns the count and adds the inliers' εᵀ W ε to *sum.
-int Gate(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matrix3d> c1, std::span<const Eigen::Vector3d> p2,
-         std::span<const Eigen::Matrix3d> c2, const Rigid3d& t, double threshold, std::vector<bool>* mask,
-         double* sum) {
+// εᵢᵀ Wᵢ εᵢ of every correspondence under `t`, the Mahalanobis norm of the
+// residual (1) of the header; +infinity where Σ₁ᵢ + C Σ₂ᵢ Cᵀ is not positive
+// definite.
+void MahalanobisResiduals(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matrix3d> c1,
+                          std::span<const Eigen::Vector3d> p2, std::span<const Eigen::Matrix3d> c2, const Rigid3d& t,
+                          std::span<double> residuals) {
   const Eigen::Matrix3d r = t.RotationMatrix();
-  const size_t n = p1.size();
-  mask->assign(n, false);
-  int count = 0;
-  for (size_t i = 0; i < n; ++i) {
+  for (size_t i = 0; i < p1.size(); ++i) {
     const Eigen::Vector3d e = p1[i] - (r * p2[i] + t.translation);
-    const double m2 = Mahalanobis2(e, c1[i] + r * c2[i] * r.transpose());
-    if (m2 <= threshold) {
+    residuals[i] = Mahalanobis2(e, c1[i] + r * c2[i] * r.transpose());
+  }
+}
+
+// Gates every correspondence under `t`: mask[i] = εᵢᵀ Wᵢ εᵢ ≤ threshold.
+// Returns the count.
+int Gate(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matrix3d> c1, std::span<const Eigen::Vector3d> p2,
+         std::span<const Eigen::Matrix3d> c2, const Rigid3d& t, double threshold, std::vector<bool>* mask) {
+  std::vector<double> m2(p1.size());
+  MahalanobisResiduals(p1, c1, p2, c2, t, m2);
+  mask->assign(m2.size(), false);
+  int count = 0;
+  for (size_t i = 0; i < m2.size(); ++i) {
+    if (m2[i] <= threshold) {
       (*mask)[i] = true;
       ++count;
-      *sum += m2;
     }
   }
   return count;
@@ -303,6 +295,90 @@ void RansacOptions::Bind(OptionsBinder& b) {
   b.Add("ransac-seed", &random_seed, "VO RANSAC: random seed");
 }
 
+namespace {
+
+// The 3-point rigid motion for the generic loop (geometry/ransac.h): a datum
+// is a correspondence, a model cam1_from_cam2, the residual εᵀ W ε of (1) in
+// the header (gated at χ²₃), local optimisation a few Gauss–Newton
+// iterations of (3) over the inliers.
+class RigidMotionEstimator {
+ public:
+  using Model = Rigid3d;
+  static constexpr int kMinSampleSize = 3;
+
+  RigidMotionEstimator(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matrix3d> c1,
+                       std::span<const Eigen::Vector3d> p2, std::span<const Eigen::Matrix3d> c2,
+                       const RansacOptions& options)
+      : p1_(p1), c1_(c1), p2_(p2), c2_(c2), options_(options),
+        rigidity_gate_(ChiSquareQuantile(options.inlier_probability, 1)) {
+    lo_options_.max_iterations = 3;
+    lo_options_.step_tolerance = 1e-6;
+  }
+
+  size_t NumData() const { return p1_.size(); }
+
+  // Degenerate: too close or nearly collinear in either frame; rejected: the
+  // pairwise distances disagree between the frames (rigidity check).
+  SampleValidity CheckSample(std::span<const size_t> idx) const {
+    Eigen::Vector3d s1[3], s2[3];
+    Gather(idx, s1, s2);
+    if (SampleDegenerate(s1[0], s1[1], s1[2], options_.min_sample_separation_m, options_.min_sample_aspect) ||
+        SampleDegenerate(s2[0], s2[1], s2[2], options_.min_sample_separation_m, options_.min_sample_aspect)) {
+      return SampleValidity::kDegenerate;
+    }
+    if (options_.rigidity_check) {
+      for (int k = 0; k < 3; ++k) {
+        const size_t i = idx[k], j = idx[(k + 1) % 3];
+        if (!PairIsRigid(p1_[i], c1_[i], p1_[j], c1_[j], p2_[i], c2_[i], p2_[j], c2_[j], rigidity_gate_)) {
+          return SampleValidity::kRejected;
+        }
+      }
+    }
+    return SampleValidity::kValid;
+  }
+
+  std::optional<Rigid3d> Estimate(std::span<const size_t> idx) const {
+    Eigen::Vector3d s1[3], s2[3];
+    Gather(idx, s1, s2);
+    return RigidFromPointPairs(std::span<const Eigen::Vector3d>(s1, 3), std::span<const Eigen::Vector3d>(s2, 3));
+  }
+
+  // εᵢᵀ Wᵢ εᵢ, gated at χ²₃(inlier_probability).
+  void Residuals(const Rigid3d& t, std::span<double> residuals) const {
+    MahalanobisResiduals(p1_, c1_, p2_, c2_, t, residuals);
+  }
+
+  std::optional<Rigid3d> LocalOptimize(const Rigid3d& t, const std::vector<bool>& inliers) const {
+    const MlRefinementReport lo = RefineMotionMaximumLikelihood(p1_, c1_, p2_, c2_, inliers, t, lo_options_);
+    if (!lo.success) return std::nullopt;
+    return lo.cam1_from_cam2;
+  }
+
+ private:
+  void Gather(std::span<const size_t> idx, Eigen::Vector3d* s1, Eigen::Vector3d* s2) const {
+    for (int k = 0; k < 3; ++k) {
+      s1[k] = p1_[idx[k]];
+      s2[k] = p2_[idx[k]];
+    }
+  }
+
+  std::span<const Eigen::Vector3d> p1_;
+  std::span<const Eigen::Matrix3d> c1_;
+  std::span<const Eigen::Vector3d> p2_;
+  std::span<const Eigen::Matrix3d> c2_;
+  const RansacOptions& options_;
+  double rigidity_gate_;            // χ²₁(inlier_probability)
+  MlRefinementOptions lo_options_;  // a few Gauss–Newton iterations per local optimisation round
+};
+
+static_assert(RansacSampleChecker<RigidMotionEstimator> && RansacLocalOptimizer<RigidMotionEstimator>);
+
+// Refinements per locally optimised hypothesis, at most (each of
+// lo_options_.max_iterations Gauss–Newton steps); growth usually stops sooner.
+constexpr int kLocalOptimizationRounds = 4;
+
+}  // namespace
+
 RansacReport RansacRigidMotion(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matrix3d> c1,
                                std::span<const Eigen::Vector3d> p2, std::span<const Eigen::Matrix3d> c2,
                                const RansacOptions& options, int min_inliers) {
@@ -317,105 +393,46 @@ RansacReport RansacRigidMotion(std::span<const Eigen::Vector3d> p1, std::span<co
     report.failure_reason = fmt::format("too few correspondences for RANSAC: {} (a sample needs 3)", n);
     return report;
   }
-  const double rigidity_gate = ChiSquareQuantile(options.inlier_probability, 1);
-  const double log_failure = std::log(1.0 - options.confidence);
 
-  // Local optimisation: a few Gauss–Newton iterations per round.
-  constexpr int kLocalOptimizationRounds = 4;
-  MlRefinementOptions lo_options;
-  lo_options.max_iterations = 3;
-  lo_options.step_tolerance = 1e-6;
+  RansacLoopOptions loop_options;
+  loop_options.inlier_threshold = report.inlier_threshold;
+  loop_options.max_iterations = options.max_iterations;
+  loop_options.min_iterations = options.min_iterations;
+  loop_options.confidence = options.confidence;
+  loop_options.min_inliers = min_inliers;
+  loop_options.local_optimization = options.local_optimization;
+  loop_options.local_optimization_rounds = kLocalOptimizationRounds;
+  loop_options.random_seed = options.random_seed;
+  RansacLoopReport<Rigid3d> loop = RansacLoop(RigidMotionEstimator(p1, c1, p2, c2, options), loop_options);
 
-  std::mt19937_64 rng(options.random_seed);
-  int best_count = -1, best_raw_count = -1;
-  double best_sum = kInf;
-  int needed = options.max_iterations;
-  std::vector<bool> mask;
-  Eigen::Vector3d s1[3], s2[3];
-  while (report.num_iterations < options.max_iterations &&
-         report.num_iterations < std::max(options.min_iterations, needed)) {
-    ++report.num_iterations;
-    size_t idx[3];
-    idx[0] = UniformIndex(rng, n);
-    do idx[1] = UniformIndex(rng, n); while (idx[1] == idx[0]);
-    do idx[2] = UniformIndex(rng, n); while (idx[2] == idx[0] || idx[2] == idx[1]);
-    for (int k = 0; k < 3; ++k) {
-      s1[k] = p1[idx[k]];
-      s2[k] = p2[idx[k]];
-    }
-    if (SampleDegenerate(s1[0], s1[1], s1[2], options.min_sample_separation_m, options.min_sample_aspect) ||
-        SampleDegenerate(s2[0], s2[1], s2[2], options.min_sample_separation_m, options.min_sample_aspect)) {
-      ++report.num_degenerate_samples;
-      continue;
-    }
-    if (options.rigidity_check) {
-      bool rigid = true;
-      for (int k = 0; k < 3 && rigid; ++k) {
-        const size_t i = idx[k], j = idx[(k + 1) % 3];
-        rigid = PairIsRigid(p1[i], c1[i], p1[j], c1[j], p2[i], c2[i], p2[j], c2[j], rigidity_gate);
-      }
-      if (!rigid) {
-        ++report.num_rigidity_rejected;
-        continue;
-      }
-    }
-    const std::optional<Rigid3d> t = RigidFromPointPairs(std::span<const Eigen::Vector3d>(s1, 3),
-                                                         std::span<const Eigen::Vector3d>(s2, 3));
-    if (!t) {
-      ++report.num_degenerate_samples;
-      continue;
-    }
-    double sum = 0.0;
-    Rigid3d hypothesis = *t;
-    int count = Gate(p1, c1, p2, c2, hypothesis, report.inlier_threshold, &mask, &sum);
-    if (options.local_optimization && count > best_raw_count && count >= 3) {
-      best_raw_count = count;
-      ++report.num_local_optimizations;
-      for (int round = 0; round < kLocalOptimizationRounds; ++round) {
-        const MlRefinementReport lo = RefineMotionMaximumLikelihood(p1, c1, p2, c2, mask, hypothesis, lo_options);
-        if (!lo.success) break;
-        std::vector<bool> lo_mask;
-        double lo_sum = 0.0;
-        const int lo_count = Gate(p1, c1, p2, c2, lo.cam1_from_cam2, report.inlier_threshold, &lo_mask, &lo_sum);
-        if (lo_count < count || (lo_count == count && lo_sum >= sum)) break;
-        hypothesis = lo.cam1_from_cam2;
-        const bool grew = lo_count > count;
-        count = lo_count;
-        sum = lo_sum;
-        mask.swap(lo_mask);
-        if (!grew) break;
-      }
-    }
-    if (count > best_count || (count == best_count && sum < best_sum)) {
-      best_count = count;
-      best_sum = sum;
-      report.cam1_from_cam2 = hypothesis;
-      report.inlier_mask = mask;
-      // Adaptive stopping (Fischler & Bolles 1981; Hartley & Zisserman 2004, §4.7.1).
-      const double w = static_cast<double>(count) / static_cast<double>(n);
-      const double log_miss = std::log1p(-w * w * w);  // log P(a sample is not all inliers)
-      if (w >= 1.0) {
-        needed = 0;
-      } else if (log_miss < 0.0) {
-        needed = static_cast<int>(std::min<double>(options.max_iterations, std::ceil(log_failure / log_miss)));
-      }
-    }
+  report.num_iterations = loop.num_iterations;
+  report.num_degenerate_samples = loop.num_degenerate_samples;
+  report.num_rigidity_rejected = loop.num_rejected_samples;
+  report.num_local_optimizations = loop.num_local_optimizations;
+  report.num_inliers = loop.num_inliers;
+  if (loop.model) {
+    report.cam1_from_cam2 = *loop.model;
+    report.inlier_mask = std::move(loop.inlier_mask);
   }
-  if (best_count < 0) {
-    report.failure_reason = fmt::format(
-        "no usable RANSAC sample among {} drawn: {} degenerate (points closer than {} m or nearly collinear), {} "
-        "failed the rigidity check (pairwise distances differ between the frames)",
-        report.num_iterations, report.num_degenerate_samples, options.min_sample_separation_m,
-        report.num_rigidity_rejected);
-    return report;
+  switch (loop.status) {
+    case RansacLoopStatus::kSuccess:
+      report.success = true;
+      break;
+    case RansacLoopStatus::kTooFewData:  // n ≥ 3 here
+      report.failure_reason = loop.failure_reason;
+      break;
+    case RansacLoopStatus::kNoValidSample:
+      report.failure_reason = fmt::format(
+          "no usable RANSAC sample among {} drawn: {} degenerate (points closer than {} m or nearly collinear), {} "
+          "failed the rigidity check (pairwise distances differ between the frames)",
+          report.num_iterations, report.num_degenerate_samples, options.min_sample_separation_m,
+          report.num_rigidity_rejected);
+      break;
+    case RansacLoopStatus::kTooFewInliers:
+      report.failure_reason = fmt::format("no RANSAC consensus: the best motion has {} inliers of {} (need {})",
+                                          report.num_inliers, n, min_inliers);
+      break;
   }
-  report.num_inliers = best_count;
-  if (best_count < min_inliers) {
-    report.failure_reason = fmt::format("no RANSAC consensus: the best motion has {} inliers of {} (need {})",
-                                        best_count, n, min_inliers);
-    return report;
-  }
-  report.success = true;
   return report;
 }
 
@@ -635,8 +652,7 @@ StereoMotionResult EstimateStereoMotion(std::span<const Eigen::Vector3d> p1, std
     t = ml.cam1_from_cam2;
     if (round >= options.max_refinement_rounds) break;
     std::vector<bool> regated;
-    double unused = 0.0;
-    const int count = Gate(p1, c1, p2, c2, t, gate, &regated, &unused);
+    const int count = Gate(p1, c1, p2, c2, t, gate, &regated);
     if (regated == mask || count < options.min_inliers) break;
     mask = std::move(regated);
   }

@@ -88,6 +88,12 @@
 // errors. Iterations stop adaptively once an all-inlier sample has been drawn
 // with the requested confidence (N = log(1 − p) / log(1 − w³) for inlier
 // ratio w). Everything is deterministic given the seed.
+//
+// The loop itself is the generic one of geometry/ransac.h (RansacLoop); this
+// file supplies its estimator — the sample checks (degenerate → counted in
+// num_degenerate_samples, rigidity → num_rigidity_rejected), the 3-point
+// solver, the εᵀ W ε residuals gated at χ²₃, and the Gauss–Newton local
+// optimisation — and maps RansacOptions / RansacReport onto it.
 #pragma once
 
 #include <cstdint>
