@@ -11,7 +11,6 @@
 
 #include "traverse/geometry/ransac.h"
 #include "traverse/geometry/se3.h"
-#include "traverse/io/devon.h"
 #include "traverse/util/check.h"
 #include "traverse/util/error.h"
 #include "traverse/util/options.h"
@@ -780,17 +779,6 @@ StereoStepResult EstimateStereoStep(const RectifiedGeometry& geometry, std::span
     step.median_depth1_m = *mid;
   }
   return step;
-}
-
-StereoStepResult EstimateStereoStep(const RectifiedGeometry& geometry, std::span<const MatchQuad> matches,
-                                    const StereoStepOptions& options) {
-  std::vector<StereoObservation> frame1(matches.size()), frame2(matches.size());
-  for (size_t i = 0; i < matches.size(); ++i) {
-    const MatchQuad& m = matches[i];
-    frame1[i] = {m.u_left1, m.v_left1, m.u_right1, m.v_right1};
-    frame2[i] = {m.u_left2, m.v_left2, m.u_right2, m.v_right2};
-  }
-  return EstimateStereoStep(geometry, frame1, frame2, options);
 }
 
 nlohmann::json StereoStepSummary(const StereoStepResult& step) {

@@ -106,7 +106,6 @@
 #include <nlohmann/json.hpp>
 
 #include "traverse/geometry/rigid3.h"
-#include "traverse/io/devon.h"
 #include "traverse/stereo/triangulation.h"
 
 namespace traverse {
@@ -332,10 +331,6 @@ struct StereoStepResult {
 // stereo frames; equal sizes, checked) and estimates cam1_from_cam2.
 StereoStepResult EstimateStereoStep(const RectifiedGeometry& geometry, std::span<const StereoObservation> frame1,
                                     std::span<const StereoObservation> frame2, const StereoStepOptions& options);
-// The same for match quads as read from a Devon match file (io/devon.h):
-// (uL1, vL1, uR1, vR1) in frame 1, (uL2, vL2, uR2, vR2) in frame 2.
-StereoStepResult EstimateStereoStep(const RectifiedGeometry& geometry, std::span<const MatchQuad> matches,
-                                    const StereoStepOptions& options);
 
 // Counts, motion (translation, rotation vector, 1σ of each), inliers, costs
 // and iterations of a step, for odometry.json.

@@ -779,6 +779,17 @@ RawStepEstimate RawEstimate(const DevonCalibration& c, const std::vector<MatchQu
   return e;
 }
 
+// A Devon step's match quads as the two frames' stereo observations.
+StereoStepResult EstimateDevonStep(const RectifiedGeometry& geometry, const std::vector<MatchQuad>& matches,
+                                   const StereoStepOptions& options) {
+  std::vector<StereoObservation> frame1, frame2;
+  for (const MatchQuad& m : matches) {
+    frame1.push_back({m.u_left1, m.v_left1, m.u_right1, m.v_right1});
+    frame2.push_back({m.u_left2, m.v_left2, m.u_right2, m.v_right2});
+  }
+  return EstimateStereoStep(geometry, frame1, frame2, options);
+}
+
 // Every step of the real traverse, triangulated at σ = 0.5 px, against what
 // the raw matches say independently of the estimator (RawEstimate) and what
 // a pushcart can do.
@@ -796,7 +807,7 @@ TEST(DevonIsland, EveryStepAgreesWithTheRawMatchesAndTheVehicle) {
   std::vector<double> inlier_ratio, tilt, chi2, step_length;
   for (const StepMatches& step : seq.steps) {
     SCOPED_TRACE(step.file.filename().string());
-    const StereoStepResult r = EstimateStereoStep(geometry, step.matches, options);
+    const StereoStepResult r = EstimateDevonStep(geometry, step.matches, options);
     ASSERT_TRUE(r.motion.success) << r.motion.failure_reason;
     const Rigid3d& t = r.motion.cam1_from_cam2;
     const Eigen::Vector3d phi = LogSO3(t.rotation);

@@ -389,6 +389,17 @@ OdometryRun RunOdometry(const Dataset& ds, const OdometryRunOptions& options, co
   return run;
 }
 
+// Match quads (uL1, vL1, uR1, vR1, uL2, vL2, uR2, vR2) as the two frames' stereo observations.
+static StereoStepResult EstimateDevonStep(const RectifiedGeometry& geometry, const std::vector<MatchQuad>& matches,
+                                          const StereoStepOptions& options) {
+  std::vector<StereoObservation> frame1, frame2;
+  for (const MatchQuad& m : matches) {
+    frame1.push_back({m.u_left1, m.v_left1, m.u_right1, m.v_right1});
+    frame2.push_back({m.u_left2, m.v_left2, m.u_right2, m.v_right2});
+  }
+  return EstimateStereoStep(geometry, frame1, frame2, options);
+}
+
 OdometryRun RunDevonOdometry(const DevonSequence& seq, const StereoStepOptions& options) {
   options.Check();
   const DevonCalibration& c = seq.calibration;
@@ -407,7 +418,7 @@ OdometryRun RunDevonOdometry(const DevonSequence& seq, const StereoStepOptions& 
   for (size_t k = 0; k < seq.steps.size(); ++k) {
     const StepMatches& s = seq.steps[k];
     const auto t0 = Clock::now();
-    const StereoStepResult r = EstimateStereoStep(geometry, s.matches, options);
+    const StereoStepResult r = EstimateDevonStep(geometry, s.matches, options);
     total_ms += MsSince(t0);
     nlohmann::json jf = {{"index", s.to_id}, {"t", static_cast<double>(k + 1)}, {"matches", r.num_matches},
                          {"triangulated", r.num_triangulated}, {"step", StereoStepSummary(r)}};
