@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
+#include <numbers>
 #include <random>
 
 #include "test_support.h"
@@ -162,7 +163,8 @@ TEST(ChiSquare, KnownQuantiles) {
   EXPECT_NEAR(ChiSquareQuantile(0.999, 6), 22.457744, 1e-6);
   // Closed form for 3 dof: F(x) = erf(√(x/2)) − √(2x/π) e^(−x/2).
   for (double x : {0.1, 1.0, 5.0, 20.0}) {
-    EXPECT_NEAR(ChiSquareCdf(x, 3), std::erf(std::sqrt(x / 2)) - std::sqrt(2 * x / M_PI) * std::exp(-x / 2), 1e-14);
+    EXPECT_NEAR(ChiSquareCdf(x, 3),
+                std::erf(std::sqrt(x / 2)) - std::sqrt(2 * x / std::numbers::pi) * std::exp(-x / 2), 1e-14);
   }
   EXPECT_EQ(ChiSquareCdf(0.0, 3), 0.0);
   EXPECT_EQ(ChiSquareCdf(1e6, 3), 1.0);
@@ -628,7 +630,7 @@ TEST(EstimateStereoStep, FromMatchedPixelsWithMismatches) {
 // pulls harder), which biases the motion; evaluated at the fused position
 // of each point (StereoStepOptions::fused_covariances) they do not.
 TEST(EstimateStereoStep, FusedCovariancesRemoveTheBiasOfNoisyWeights) {
-  const double tilt = 25.0 * M_PI / 180.0;
+  const double tilt = 25.0 * std::numbers::pi / 180.0;
   const Eigen::Vector3d up(0.0, -std::cos(tilt), -std::sin(tilt)), forward(0.0, -std::sin(tilt), std::cos(tilt));
   const Rigid3d step(ExpSO3(0.0175 * Eigen::Vector3d::UnitX()), 0.25 * forward);
   std::mt19937_64 rng(21);
@@ -686,7 +688,7 @@ TEST(EstimateStereoStep, FusedCovariancesRemoveTheBiasOfNoisyWeights) {
   const Eigen::Vector3d se_fused = (sq_fused / kDraws - bias_fused.cwiseAbs2()).cwiseSqrt() / std::sqrt(kDraws);
   const Eigen::Vector3d se_difference =
       (sq_difference / kDraws - difference.cwiseAbs2()).cwiseSqrt() / std::sqrt(kDraws);
-  constexpr double kMdeg = 180e3 / M_PI;
+  constexpr double kMdeg = 180e3 / std::numbers::pi;
   std::printf("pitch bias [mdeg]: measured covariances %.2f, fused %.2f (se %.2f); difference %.2f (se %.2f)\n",
               bias_measured.x() * kMdeg, bias_fused.x() * kMdeg, se_fused.x() * kMdeg, difference.x() * kMdeg,
               se_difference.x() * kMdeg);
@@ -800,7 +802,7 @@ TEST(DevonIsland, EveryStepAgreesWithTheRawMatchesAndTheVehicle) {
   const RectifiedGeometry geometry{c.focal_px, c.focal_px, c.cu_px, c.cv_px, c.baseline_m};
   StereoStepOptions options;  // σ = 0.5 px, d ≥ 1 px, 99 % gate, seed 0
   const bool table = std::getenv("TRAVERSE_DEVON_TABLE") != nullptr;
-  const double deg = 180.0 / M_PI;
+  const double deg = 180.0 / std::numbers::pi;
 
   Rigid3d cam0_from_cam;
   double distance = 0.0;
