@@ -2,7 +2,9 @@
 // U-SURF against OpenCV's SIFT and ORB on the same rover image, at 640×480
 // and 1280×960, at most 1000 features each; then matching 1000 × 1000
 // descriptors, unconstrained and constrained (rectified-stereo band, motion
-// prior). One thread everywhere (cv::setNumThreads(1)).
+// prior); the VO's describe-after-bucketing; and Lucas-Kanade tracking
+// with its pyramid and forward-backward check. One thread everywhere
+// (cv::setNumThreads(1)).
 //
 // The image is a Devon Island frame (a Mars-analogue rock field) from
 // $TRAVERSE_DATA_DIR, else the configured data folder, resized with
@@ -24,6 +26,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "traverse/features/feature.h"
+#include "traverse/features/lk_tracker.h"
 #include "traverse/features/matching.h"
 #include "traverse/features/opencv_features.h"
 #include "traverse/features/surf.h"
@@ -110,6 +113,62 @@ void BM_SurfDetectOnly(benchmark::State& state) {
   state.SetLabel(image.source);
 }
 
+// What the VO does per frame: detect, keep 6 per 48 px cell, describe those.
+void DetectBucketDescribeBenchmark(benchmark::State& state, const std::string& name) {
+  cv::setNumThreads(1);
+  const BenchImage image = LoadImage(640, 50);
+  const std::unique_ptr<FeatureExtractor> extractor = MakeFeatureExtractor(name, Options());
+  const BucketingOptions bucketing{.cell_width = 48, .cell_height = 48, .max_per_cell = 6};
+  int count = 0;
+  for (auto _ : state) {
+    const std::vector<Keypoint> detected = extractor->Detect(image.gray);
+    const Features f = extractor->Describe(
+        image.gray, SelectKeypoints(detected, BucketFeatures(detected, image.gray.size(), bucketing)));
+    count = f.size();
+    benchmark::DoNotOptimize(f.descriptors.data);
+  }
+  state.counters["features"] = count;
+  state.SetLabel(image.source);
+}
+
+void BM_USurfBucketed(benchmark::State& state) { DetectBucketDescribeBenchmark(state, "usurf"); }
+void BM_SiftBucketed(benchmark::State& state) { DetectBucketDescribeBenchmark(state, "sift"); }
+void BM_OrbBucketed(benchmark::State& state) { DetectBucketDescribeBenchmark(state, "orb"); }
+
+// The VO's LK settings (9 px window, 3 levels): building one pyramid, and
+// tracking the bucketed U-SURF keypoints of frame 50 into frame 51 from
+// their own positions, forward and back.
+void BM_LkPyramid(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const BenchImage image = LoadImage(640, 50);
+  for (auto _ : state) {
+    const LkPyramid p = BuildLkPyramid(image.gray, {});
+    benchmark::DoNotOptimize(p.mats().data());
+  }
+  state.SetLabel(image.source);
+}
+
+void BM_LkTrackForwardBackward(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const BenchImage a = LoadImage(640, 50), b = LoadImage(640, 51);
+  const std::vector<Keypoint> detected = MakeFeatureExtractor("usurf", Options())->Detect(a.gray);
+  std::vector<cv::Point2f> points;
+  for (int i : BucketFeatures(detected, a.gray.size(), {.cell_width = 48, .cell_height = 48, .max_per_cell = 6})) {
+    points.push_back(detected[static_cast<size_t>(i)].pt);
+  }
+  const LkTrackerOptions options;
+  const LkPyramid pa = BuildLkPyramid(a.gray, options), pb = BuildLkPyramid(b.gray, options);
+  int tracked = 0;
+  for (auto _ : state) {
+    const std::vector<LkTrack> t = TrackPoints(pa, pb, points, points, options);
+    tracked = 0;
+    for (const LkTrack& x : t) tracked += x.ok ? 1 : 0;
+  }
+  state.counters["points"] = static_cast<double>(points.size());
+  state.counters["tracked"] = tracked;
+  state.SetLabel(a.source);
+}
+
 void BM_IntegralImageU32(benchmark::State& state) {
   const BenchImage image = LoadImage(static_cast<int>(state.range(0)), 50);
   for (auto _ : state) {
@@ -170,6 +229,11 @@ BENCHMARK(BM_Surf)->Arg(640)->Arg(1280)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_USurf)->Arg(640)->Arg(1280)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Sift)->Arg(640)->Arg(1280)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Orb)->Arg(640)->Arg(1280)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_USurfBucketed)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SiftBucketed)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_OrbBucketed)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_LkPyramid)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_LkTrackForwardBackward)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_MatchSurf)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_MatchSift)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_MatchOrb)->Unit(benchmark::kMillisecond);

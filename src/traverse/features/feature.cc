@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numbers>
 #include <numeric>
 
 #include "traverse/features/opencv_features.h"
@@ -129,6 +130,16 @@ Features SelectFeatures(const Features& features, const std::vector<int>& indice
   return out;
 }
 
+std::vector<Keypoint> SelectKeypoints(const std::vector<Keypoint>& keypoints, const std::vector<int>& indices) {
+  std::vector<Keypoint> out;
+  out.reserve(indices.size());
+  for (int i : indices) {
+    TRV_CHECK(i >= 0 && i < static_cast<int>(keypoints.size())) << "keypoint index " << i << " of " << keypoints.size();
+    out.push_back(keypoints[static_cast<size_t>(i)]);
+  }
+  return out;
+}
+
 std::vector<int> StrongestFeatures(const std::vector<Keypoint>& keypoints, int n) {
   std::vector<int> order(keypoints.size());
   std::iota(order.begin(), order.end(), 0);
@@ -146,8 +157,8 @@ std::vector<int> StrongestFeatures(const std::vector<Keypoint>& keypoints, int n
 }
 
 cv::KeyPoint ToCvKeyPoint(const Keypoint& kp) {
-  return cv::KeyPoint(kp.pt, 2.0f * kp.scale, kp.angle * (180.0f / static_cast<float>(M_PI)), kp.response,
-                      kp.octave);
+  return cv::KeyPoint(kp.pt, 2.0f * kp.scale, kp.angle * (180.0f / static_cast<float>(std::numbers::pi)),
+                      kp.response, kp.octave);
 }
 
 std::vector<cv::KeyPoint> ToCvKeyPoints(const std::vector<Keypoint>& keypoints) {

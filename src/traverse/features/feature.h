@@ -6,6 +6,10 @@
 //   options.surf.max_features = 1000;
 //   std::unique_ptr<FeatureExtractor> extractor = MakeFeatureExtractor("surf", options);
 //   Features f = extractor->Extract(gray);         // 8-bit (or float in [0, 1]) single-channel
+//   // Or in two steps, describing only what is kept:
+//   std::vector<Keypoint> k = extractor->Detect(gray);
+//   std::vector<int> kept = BucketFeatures(k, gray.size(), {.max_per_cell = 8});
+//   Features g = extractor->Describe(gray, SelectKeypoints(k, kept));
 //   Features spread = SelectFeatures(f, BucketFeatures(f.keypoints, gray.size(), {.max_per_cell = 8}));
 //   std::vector<Match> m = MatchDescriptors(f, g, {});          // features/matching.h
 //
@@ -37,6 +41,9 @@ struct Keypoint {
   float angle = 0.0f;     // orientation [rad] in [0, 2π); 0 for upright features
   float response = 0.0f;  // detector strength (SURF: det H; SIFT: |DoG|; ORB: Harris)
   int octave = 0;         // detector octave (SURF, SIFT) or pyramid level (ORB)
+  // SIFT: the DoG layer within the octave (1..num_octave_layers) the
+  // keypoint was found at, which its descriptor needs; 0 for the others.
+  int layer = 0;
   // SURF: sign of the Laplacian (trace of the Hessian) at the keypoint, +1 for
   // a dark blob on a bright background, -1 for a bright blob on a dark one;
   // matching never pairs opposite signs. 0 where unknown (SIFT, ORB).
@@ -62,17 +69,32 @@ struct Features {
   void CheckConsistent() const;
 };
 
-// Abstract detector + descriptor. Implementations are immutable after
-// construction and Extract is const, so one extractor may serve several
-// threads.
+// Abstract detector + descriptor, as two steps: descriptors cost per
+// keypoint, so a caller that keeps only some keypoints (bucketing, a region
+// of interest, a budget) describes only those. Implementations are
+// immutable after construction and every method is const, so one extractor
+// may serve several threads.
 class FeatureExtractor {
  public:
   virtual ~FeatureExtractor() = default;
-  // Detects and describes features in a single-channel CV_8U image (SURF also
-  // takes CV_16U, and CV_32F / CV_64F with intensities in [0, 1]). With a
-  // non-empty CV_8U `mask` of the image size, only keypoints on non-zero mask
-  // pixels are returned. Keypoints are ordered by decreasing response.
-  virtual Features Extract(const cv::Mat& gray, const cv::Mat& mask = {}) const = 0;
+  // Keypoints in a single-channel CV_8U image (SURF also takes CV_16U, and
+  // CV_32F / CV_64F with intensities in [0, 1]). With a non-empty CV_8U
+  // `mask` of the image size, only keypoints on non-zero mask pixels are
+  // returned. Ordered by decreasing response.
+  virtual std::vector<Keypoint> Detect(const cv::Mat& gray, const cv::Mat& mask = {}) const = 0;
+  // Descriptors of `keypoints` in the same image, one row per keypoint and in
+  // their order. Orientation-aware detectors set each keypoint's angle here
+  // when theirs is not known yet (SURF). SURF describes keypoints from any
+  // detector; SIFT and ORB need their own detector's octave (and SIFT its
+  // layer), and ORB drops keypoints it cannot describe (closer than its
+  // edge_threshold to the border; its own detections never are).
+  virtual Features Describe(const cv::Mat& gray, std::vector<Keypoint> keypoints) const = 0;
+  // Detect then Describe, in one pass where the detector's scale space also
+  // serves the descriptor: the same features as the two steps (for SIFT and
+  // ORB up to a rounding of the angle, opencv_features.h).
+  virtual Features Extract(const cv::Mat& gray, const cv::Mat& mask = {}) const {
+    return Describe(gray, Detect(gray, mask));
+  }
   // "surf", "usurf", "sift", "orb".
   virtual std::string name() const = 0;
   virtual DescriptorType descriptor_type() const = 0;
@@ -183,6 +205,8 @@ std::vector<int> BucketFeatures(const std::vector<Keypoint>& keypoints, cv::Size
 
 // The features at `indices`, in that order (keypoints and descriptor rows).
 Features SelectFeatures(const Features& features, const std::vector<int>& indices);
+// The keypoints at `indices`, in that order.
+std::vector<Keypoint> SelectKeypoints(const std::vector<Keypoint>& keypoints, const std::vector<int>& indices);
 
 // Indices of the n keypoints with the highest response, ordered by decreasing
 // response (ties: lower index first). All of them if n <= 0 or n >= size.

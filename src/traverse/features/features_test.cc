@@ -4,7 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <map>
+#include <numbers>
 #include <random>
 #include <set>
 
@@ -119,7 +121,7 @@ TEST(OpenCvFeatures, SiftKeypointsConvertToTheCommonRepresentation) {
     const Keypoint& kp = f.keypoints[static_cast<size_t>(i)];
     EXPECT_GE(expected.count({kp.pt.x, kp.pt.y, kp.scale}), 1u);  // SIFT repeats a point per orientation
     EXPECT_GE(kp.angle, 0.0f);
-    EXPECT_LT(kp.angle, 2 * M_PI);
+    EXPECT_LT(kp.angle, 2 * std::numbers::pi);
     EXPECT_GE(kp.octave, -1);
     EXPECT_LE(kp.octave, 8);
     EXPECT_EQ(kp.laplacian_sign, 0);
@@ -155,12 +157,120 @@ TEST(OpenCvFeatures, FromCvFeaturesUnpacksOctavesAndAngles) {
   EXPECT_EQ(f.keypoints[0].octave, 1);
   EXPECT_EQ(f.keypoints[0].angle, 0.0f);  // -1: no orientation
   EXPECT_EQ(f.keypoints[1].octave, -1);   // upsampled base octave
-  EXPECT_NEAR(f.keypoints[1].angle, M_PI / 2, 1e-6);
+  EXPECT_NEAR(f.keypoints[1].angle, std::numbers::pi / 2, 1e-6);
+  EXPECT_EQ(f.keypoints[0].layer, 1);
+  EXPECT_EQ(f.keypoints[1].layer, 2);
   EXPECT_EQ(f.keypoints[1].scale, 4.0f);
   EXPECT_EQ(f.descriptors.at<float>(0, 0), 3.0f);  // rows follow the keypoints
   const cv::KeyPoint back = ToCvKeyPoint(f.keypoints[1]);
   EXPECT_FLOAT_EQ(back.size, 8.0f);
   EXPECT_NEAR(back.angle, 90.0f, 1e-4);
+}
+
+// ----------------------------------------------------------------------------
+// Detect and Describe as separate steps
+
+// Rows of `b` that differ from the same rows of `a` (bitwise).
+int DifferingRows(const cv::Mat& a, const cv::Mat& b) {
+  EXPECT_EQ(a.size(), b.size());
+  EXPECT_EQ(a.type(), b.type());
+  int n = 0;
+  for (int r = 0; r < std::min(a.rows, b.rows); ++r) {
+    const cv::Mat ra = a.row(r), rb = b.row(r);
+    n += std::memcmp(ra.data, rb.data, ra.cols * ra.elemSize()) != 0 ? 1 : 0;
+  }
+  return n;
+}
+
+void ExpectSameKeypoints(const std::vector<Keypoint>& a, const std::vector<Keypoint>& b) {
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].pt, b[i].pt) << i;
+    EXPECT_EQ(a[i].scale, b[i].scale) << i;
+    EXPECT_EQ(a[i].angle, b[i].angle) << i;
+    EXPECT_EQ(a[i].response, b[i].response) << i;
+    EXPECT_EQ(a[i].octave, b[i].octave) << i;
+    EXPECT_EQ(a[i].layer, b[i].layer) << i;
+  }
+}
+
+// Detect then Describe gives Extract's features, for every extractor; the
+// descriptors bit for bit (opencv_features.h: the angle's round trip
+// through radians could change a SIFT or ORB descriptor, and on this image
+// changes none).
+TEST(DetectDescribe, TwoStepsAreExtract) {
+  const cv::Mat image = Texture({320, 240}, 300, 5);
+  for (const char* name : {"surf", "usurf", "sift", "orb"}) {
+    SCOPED_TRACE(name);
+    const std::unique_ptr<FeatureExtractor> x = MakeFeatureExtractor(name);
+    const Features whole = x->Extract(image);
+    const Features steps = x->Describe(image, x->Detect(image));
+    ASSERT_GT(whole.size(), 50);
+    ExpectSameKeypoints(whole.keypoints, steps.keypoints);
+    EXPECT_EQ(DifferingRows(whole.descriptors, steps.descriptors), 0);
+  }
+}
+
+// What the VO does: bucket the detections, describe only the kept ones.
+// Each kept keypoint gets the descriptor it has among all of them; for SIFT
+// also when no kept keypoint is from the upsampled base octave, where
+// OpenCV's compute would otherwise start its scale space an octave higher.
+TEST(DetectDescribe, ASubsetIsDescribedAsInTheWhole) {
+  const cv::Mat image = Texture({320, 240}, 300, 6);
+  for (const char* name : {"surf", "usurf", "sift", "orb"}) {
+    SCOPED_TRACE(name);
+    const std::unique_ptr<FeatureExtractor> x = MakeFeatureExtractor(name);
+    const Features whole = x->Extract(image);
+    std::vector<int> kept = BucketFeatures(whole.keypoints, image.size(), {.cell_width = 48, .cell_height = 48,
+                                                                            .max_per_cell = 2});
+    const Features subset = x->Describe(image, SelectKeypoints(x->Detect(image), kept));
+    const Features expected = SelectFeatures(whole, kept);
+    ExpectSameKeypoints(expected.keypoints, subset.keypoints);
+    EXPECT_EQ(DifferingRows(expected.descriptors, subset.descriptors), 0);
+
+    std::vector<int> coarse;  // SIFT: none from octave -1
+    for (int i = 0; i < whole.size(); ++i) {
+      if (whole.keypoints[static_cast<size_t>(i)].octave >= 1) coarse.push_back(i);
+    }
+    ASSERT_FALSE(coarse.empty());
+    const Features coarse_only = x->Describe(image, SelectKeypoints(whole.keypoints, coarse));
+    EXPECT_EQ(DifferingRows(SelectFeatures(whole, coarse).descriptors, coarse_only.descriptors), 0);
+  }
+}
+
+TEST(DetectDescribe, NothingToDescribe) {
+  const cv::Mat image = Texture({160, 120}, 80, 7);
+  for (const char* name : {"surf", "sift", "orb"}) {
+    const std::unique_ptr<FeatureExtractor> x = MakeFeatureExtractor(name);
+    const Features f = x->Describe(image, {});
+    EXPECT_TRUE(f.empty()) << name;
+    EXPECT_EQ(f.descriptors.cols, x->descriptor_size()) << name;
+    f.CheckConsistent();
+  }
+}
+
+TEST(DetectDescribe, OrbDropsKeypointsAtTheBorderAndKeepsTheOrder) {
+  const cv::Mat image = Texture({320, 240}, 300, 8);
+  const OrbExtractor orb;
+  std::vector<Keypoint> k = orb.Detect(image);
+  ASSERT_GT(k.size(), 10u);
+  k.resize(10);
+  Keypoint border = k[3];
+  border.pt = {3.0f, 100.0f};  // inside edge_threshold (31 px)
+  k.insert(k.begin() + 4, border);
+  const Features f = orb.Describe(image, k);
+  ASSERT_EQ(f.size(), 10);
+  for (size_t i = 0; i < 10; ++i) EXPECT_EQ(f.keypoints[i].pt, k[i < 4 ? i : i + 1].pt) << i;
+  f.CheckConsistent();
+}
+
+TEST(DetectDescribe, SelectKeypoints) {
+  std::vector<Keypoint> k(4);
+  for (int i = 0; i < 4; ++i) k[static_cast<size_t>(i)].response = static_cast<float>(i);
+  const std::vector<Keypoint> s = SelectKeypoints(k, {3, 1});
+  ASSERT_EQ(s.size(), 2u);
+  EXPECT_EQ(s[0].response, 3.0f);
+  EXPECT_EQ(s[1].response, 1.0f);
 }
 
 // ----------------------------------------------------------------------------

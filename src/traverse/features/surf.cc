@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <cstring>
 #include <limits>
+#include <numbers>
 #include <type_traits>
 
 #include <Eigen/Core>
@@ -60,8 +61,8 @@ int SurfFilterSize(int octave, int layer) { return 3 * ((2 << octave) * (layer +
 
 namespace {
 
-constexpr float kTwoPi = 6.283185307179586f;
-constexpr float kPi = 3.14159265358979f;
+constexpr float kPi = std::numbers::pi_v<float>;
+constexpr float kTwoPi = 2.0f * kPi;
 
 // ----------------------------------------------------------------------------
 // Box sums from precomputed corner offsets.

@@ -100,18 +100,21 @@ class SurfExtractor final : public FeatureExtractor {
  public:
   explicit SurfExtractor(const SurfOptions& options = {});  // checks the options
 
-  // Detect() then Describe(). Accepts CV_8U, CV_16U (scaled by 1/65535) and
-  // CV_32F / CV_64F images with intensities in [0, 1].
-  Features Extract(const cv::Mat& gray, const cv::Mat& mask = {}) const override;
+  // Every method accepts CV_8U, CV_16U (scaled by 1/65535) and CV_32F /
+  // CV_64F images with intensities in [0, 1].
 
   // Fast-Hessian keypoints (position, scale, response, octave, Laplacian sign;
   // angle 0), strongest first, at most max_features.
-  std::vector<Keypoint> Detect(const cv::Mat& gray, const cv::Mat& mask = {}) const;
+  std::vector<Keypoint> Detect(const cv::Mat& gray, const cv::Mat& mask = {}) const override;
 
   // Orientation (unless upright; written to each keypoint's angle) and the
   // 64-d descriptor of each keypoint, from its pt and scale (> 0, checked).
   // Keypoints may come from any detector.
-  Features Describe(const cv::Mat& gray, std::vector<Keypoint> keypoints) const;
+  Features Describe(const cv::Mat& gray, std::vector<Keypoint> keypoints) const override;
+
+  // Detect() then Describe() on one integral image: bit-identical to the two
+  // steps.
+  Features Extract(const cv::Mat& gray, const cv::Mat& mask = {}) const override;
 
   std::string name() const override { return options_.upright ? "usurf" : "surf"; }
   DescriptorType descriptor_type() const override { return DescriptorType::kFloatL2; }
