@@ -10,6 +10,7 @@
 #include <benchmark/benchmark.h>
 
 #include <cmath>
+#include <numbers>
 
 #include <opencv2/core.hpp>
 
@@ -24,7 +25,7 @@
 namespace traverse {
 namespace {
 
-constexpr double kDeg = M_PI / 180.0;
+constexpr double kDeg = std::numbers::pi / 180.0;
 
 struct Frames {
   PinholeCamera camera{1, 1, 0, 0, 1, 1};
@@ -66,12 +67,12 @@ void BM_SparseStereo(benchmark::State& state) {
   cv::setNumThreads(1);
   const Frames& f = RenderedFrames();
   StereoVoOptions vo;
-  const auto surf = MakeFeatureExtractor("surf", vo.features);
-  const Features all = surf->Extract(f.left[0]);
+  const std::vector<Keypoint> detected = MakeFeatureExtractor("surf", vo.features)->Detect(f.left[0]);
   vo.bucketing.cell_height = vo.bucketing.cell_width;
-  const std::vector<int> kept = BucketFeatures(all.keypoints, f.left[0].size(), vo.bucketing);
   std::vector<Eigen::Vector2d> points;
-  for (int i : kept) points.emplace_back(all.keypoints[static_cast<size_t>(i)].pt.x, all.keypoints[static_cast<size_t>(i)].pt.y);
+  for (const Keypoint& k : SelectKeypoints(detected, BucketFeatures(detected, f.left[0].size(), vo.bucketing))) {
+    points.emplace_back(k.pt.x, k.pt.y);
+  }
   int valid = 0;
   for (auto _ : state) {
     const auto c = MatchSparseStereo(f.left[0], f.right[0], points, vo.correlation);

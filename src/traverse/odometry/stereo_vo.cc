@@ -2,12 +2,12 @@
 
 #include <chrono>
 #include <cmath>
+#include <limits>
+#include <numbers>
 
 #include <fmt/format.h>
 #include <opencv2/core.hpp>
-#include <opencv2/video/tracking.hpp>
 
-#include "traverse/features/surf.h"
 #include "traverse/util/error.h"
 #include "traverse/util/options.h"
 
@@ -65,6 +65,9 @@ void StereoVoOptions::Check() const {
   if (refine_window_px < 3 || refine_window_px % 2 == 0) {
     throw Error("--refine-window", "", fmt::format("an odd window side >= 3 [px], got {}", refine_window_px));
   }
+  if (!(track_max_fb_error_px > 0.0f)) {
+    throw Error("--track-max-fb-error", "", fmt::format("a positive tolerance [px], got {}", track_max_fb_error_px));
+  }
   step.Check();
   if (!(min_image_stddev >= 0.0)) {
     throw Error("--min-image-stddev", "", fmt::format("a non-negative spread [DN], got {}", min_image_stddev));
@@ -90,7 +93,8 @@ nlohmann::json StereoVoStep::ToJson() const {
     j["chi2_per_dof"] = chi2_per_dof;
     const Vector6d sd = covariance.diagonal().cwiseSqrt();
     j["sigma_translation_m"] = {sd(0), sd(1), sd(2)};
-    j["sigma_rotation_deg"] = {sd(3) * 180.0 / M_PI, sd(4) * 180.0 / M_PI, sd(5) * 180.0 / M_PI};
+    constexpr double kPi = std::numbers::pi;
+    j["sigma_rotation_deg"] = {sd(3) * 180.0 / kPi, sd(4) * 180.0 / kPi, sd(5) * 180.0 / kPi};
   }
   return j;
 }
@@ -105,62 +109,22 @@ StereoVisualOdometry::StereoVisualOdometry(const RectifiedGeometry& geometry, co
                             geometry_.fx_px, geometry_.baseline_m));
   }
   extractor_ = MakeFeatureExtractor(options_.detector, options_.features);
+  track_options_ = {.window_px = options_.refine_window_px,
+                    .levels = options_.track_levels,
+                    .backward_levels = 1,
+                    .forward_backward = true,
+                    .max_fb_error_px = options_.track_max_fb_error_px};
+  track_options_.Check();
+  // A refined match is known to a pixel or two: no coarse levels needed, and
+  // refine_max_shift_px, not a backward pass, rejects what moved too far.
+  refine_options_ = track_options_;
+  refine_options_.levels = 1;
+  refine_options_.forward_backward = false;
 }
 
 void StereoVisualOdometry::Reset() {
   reference_ = FrameData{};
   has_reference_ = false;
-}
-
-StereoVisualOdometry::FrameData StereoVisualOdometry::Analyse(const cv::Mat& left, const cv::Mat& right,
-                                                              StereoVoStep* step) const {
-  FrameData frame;
-  auto t0 = Clock::now();
-  Features candidates;
-  if (const auto* surf = dynamic_cast<const SurfExtractor*>(extractor_.get())) {
-    // Bucket the detections, then describe only what is kept.
-    std::vector<Keypoint> detected = surf->Detect(left);
-    const std::vector<int> kept = BucketFeatures(detected, left.size(), options_.bucketing);
-    std::vector<Keypoint> selected_keypoints;
-    selected_keypoints.reserve(kept.size());
-    for (int i : kept) selected_keypoints.push_back(detected[static_cast<size_t>(i)]);
-    candidates = surf->Describe(left, std::move(selected_keypoints));
-  } else {
-    const Features all = extractor_->Extract(left);
-    candidates = SelectFeatures(all, BucketFeatures(all.keypoints, left.size(), options_.bucketing));
-  }
-  step->features = candidates.size();
-  step->ms_features = MsSince(t0);
-
-  t0 = Clock::now();
-  std::vector<int> selected;
-  if (options_.stereo_matching == "correlation") {
-    std::vector<Eigen::Vector2d> points;
-    points.reserve(candidates.keypoints.size());
-    for (const Keypoint& k : candidates.keypoints) points.emplace_back(k.pt.x, k.pt.y);
-    const std::vector<StereoCorrespondence> c = MatchSparseStereo(left, right, points, options_.correlation);
-    for (size_t i = 0; i < c.size(); ++i) {
-      if (!c[i].valid) continue;
-      selected.push_back(static_cast<int>(i));
-      frame.observations.push_back({c[i].left.x(), c[i].left.y(), c[i].right.x(), c[i].right.y()});
-    }
-  } else {
-    const Features right_features = extractor_->Extract(right);
-    StereoMatchConstraint band;
-    band.max_row_difference = options_.stereo_max_row_difference_px;
-    band.min_disparity = static_cast<float>(options_.correlation.min_disparity);
-    band.max_disparity = static_cast<float>(options_.correlation.max_disparity);
-    for (const Match& m : MatchStereo(candidates, right_features, band, options_.stereo_descriptor_match)) {
-      selected.push_back(m.query);
-      const cv::Point2f& l = candidates.keypoints[static_cast<size_t>(m.query)].pt;
-      const cv::Point2f& r = right_features.keypoints[static_cast<size_t>(m.train)].pt;
-      frame.observations.push_back({l.x, l.y, r.x, r.y});
-    }
-  }
-  frame.features = SelectFeatures(candidates, selected);
-  step->stereo_points = static_cast<int>(frame.observations.size());
-  step->ms_stereo = MsSince(t0);
-  return frame;
 }
 
 StereoVoStep StereoVisualOdometry::Process(int64_t id, const cv::Mat& left, const cv::Mat& right,
@@ -173,179 +137,269 @@ StereoVoStep StereoVisualOdometry::Process(int64_t id, const cv::Mat& left, cons
     s.ms_total = MsSince(start);
     return s;
   };
-  if (left.empty() || right.empty() || left.type() != CV_8UC1 || right.type() != CV_8UC1 ||
-      left.size() != right.size()) {
-    step.reason = "unreadable frame (expected two 8-bit grey images of one size)";
+  if (std::optional<std::string> reason = RejectUnusableFrame(left, right)) {
+    step.reason = std::move(*reason);
     return finish(step);
-  }
-
-  // Black, saturated or covered: nothing to measure, keep the reference.
-  cv::Scalar mean, stddev;
-  cv::meanStdDev(left, mean, stddev);
-  if (stddev[0] < options_.min_image_stddev) {
-    step.reason = fmt::format("black or featureless frame (grey-level spread {:.2f} DN)", stddev[0]);
-    return finish(step);
-  }
-  // The same image again (a duplicated frame from the logger): a zero
-  // motion would be measured, which the rover did not make.
-  if (has_reference_ && reference_.left.size() == left.size()) {
-    const double mad = cv::norm(left, reference_.left, cv::NORM_L1) / static_cast<double>(left.total());
-    if (mad < options_.duplicate_frame_mad) {
-      step.reason = "duplicated frame (identical to the reference frame)";
-      return finish(step);
-    }
   }
 
   FrameData current = Analyse(left, right, &step);
   current.left = left.clone();  // the caller may reuse its buffer for the next frame
   current.id = id;
-  const int min_points = std::max(options_.step.motion.min_inliers, 3);
-  const bool usable = static_cast<int>(current.observations.size()) >= min_points;
-  auto adopt = [&] {
-    if (!usable) return;
-    reference_ = std::move(current);
-    has_reference_ = true;
-    step.became_reference = true;
-  };
+  const int stereo_points = static_cast<int>(current.observations.size());
   if (!has_reference_) {
-    if (!usable) step.reason = fmt::format("only {} stereo points", current.observations.size());
-    adopt();
+    if (stereo_points < MinStereoPoints()) {
+      step.reason = fmt::format("only {} stereo points", stereo_points);
+    } else {
+      AdoptReference(std::move(current), &step);
+    }
     return finish(step);
   }
-  if (!usable) {
-    step.reason = fmt::format("only {} stereo points (at least {} needed)", current.observations.size(), min_points);
+  if (stereo_points < MinStereoPoints()) {
+    step.reason = fmt::format("only {} stereo points (at least {} needed)", stereo_points, MinStereoPoints());
     return finish(step);
   }
 
-  // Temporal matching, reference → current. The LK pyramids (with their
-  // derivatives) are built once per image: the current one is kept for the
-  // next step, when this frame is the reference.
   auto t0 = Clock::now();
-  const int w = options_.refine_window_px;
-  auto pyramid_of = [&](const cv::Mat& image, std::vector<cv::Mat>* pyramid) {
-    if (pyramid->empty()) cv::buildOpticalFlowPyramid(image, *pyramid, cv::Size(w, w), options_.track_levels);
-    return *pyramid;
-  };
-  auto ReferencePyramid = [&] { return pyramid_of(reference_.left, &reference_.pyramid); };
-  auto CurrentPyramid = [&] { return pyramid_of(left, &current.pyramid); };
-  std::vector<Match> matches;
-  const float nan = std::numeric_limits<float>::quiet_NaN();
-  std::vector<cv::Point2f> predicted(reference_.observations.size(), cv::Point2f(nan, nan));
-  if (prior) {
-    const Rigid3d cur_from_ref = prior->Inverse();
-    for (size_t i = 0; i < predicted.size(); ++i) {
-      predicted[i] = {nan, nan};
-      const TriangulatedPoint p = Triangulate(geometry_, reference_.observations[i], options_.step.triangulation);
-      if (!p.ok()) continue;
-      const Eigen::Vector3d q = cur_from_ref * p.point;
-      if (q.z() <= 1e-3) continue;
-      predicted[i] = {static_cast<float>(geometry_.fx_px * q.x() / q.z() + geometry_.cu_px),
-                      static_cast<float>(geometry_.fy_px * q.y() / q.z() + geometry_.cv_px)};
-    }
-    matches = MatchWithPrior(reference_.features, current.features, predicted, options_.prior_radius_px,
-                             options_.temporal_match);
-  } else {
-    matches = MatchDescriptors(reference_.features, current.features, options_.temporal_match);
-  }
-  // Current-image positions per reference point: refined descriptor
-  // matches first, then tracks from the prior for the rest.
-  const size_t nref = reference_.observations.size();
-  std::vector<cv::Point2f> target(nref, cv::Point2f(-1.0f, -1.0f));
-  std::vector<int> direct(nref, -1);  // unrefined: the current feature's own stereo observation
-  const cv::TermCriteria lk_stop(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.001);
-  if (options_.refine_temporal && !matches.empty()) {
-    std::vector<cv::Point2f> from, to;
-    for (const Match& m : matches) {
-      const StereoObservation& a = reference_.observations[static_cast<size_t>(m.query)];
-      const StereoObservation& b = current.observations[static_cast<size_t>(m.train)];
-      from.emplace_back(static_cast<float>(a.u_left), static_cast<float>(a.v_left));
-      to.emplace_back(static_cast<float>(b.u_left), static_cast<float>(b.v_left));
-    }
-    const std::vector<cv::Point2f> matched = to;
-    std::vector<uchar> status;
-    std::vector<float> error;
-    cv::calcOpticalFlowPyrLK(ReferencePyramid(), CurrentPyramid(), from, to, status, error, cv::Size(w, w), 1, lk_stop,
-                             cv::OPTFLOW_USE_INITIAL_FLOW, 1e-3);
-    for (size_t i = 0; i < matches.size(); ++i) {
-      const float dx = to[i].x - matched[i].x, dy = to[i].y - matched[i].y;
-      if (!status[i] || !(dx * dx + dy * dy <= options_.refine_max_shift_px * options_.refine_max_shift_px)) continue;
-      target[static_cast<size_t>(matches[i].query)] = to[i];
-    }
-  } else {
-    for (const Match& m : matches) direct[static_cast<size_t>(m.query)] = m.train;
-  }
-  if (prior && options_.track_with_prior) {
-    std::vector<cv::Point2f> from, to;
-    std::vector<size_t> which;
-    const float margin = 0.5f * static_cast<float>(w);
-    for (size_t i = 0; i < nref; ++i) {
-      if (target[i].x >= 0.0f || direct[i] >= 0 || !std::isfinite(predicted[i].x)) continue;
-      if (predicted[i].x < margin || predicted[i].y < margin || predicted[i].x > left.cols - 1 - margin ||
-          predicted[i].y > left.rows - 1 - margin) {
-        continue;
-      }
-      const StereoObservation& a = reference_.observations[i];
-      from.emplace_back(static_cast<float>(a.u_left), static_cast<float>(a.v_left));
-      to.push_back(predicted[i]);
-      which.push_back(i);
-    }
-    if (!from.empty()) {
-      std::vector<uchar> status, back_status;
-      std::vector<float> error;
-      cv::calcOpticalFlowPyrLK(ReferencePyramid(), CurrentPyramid(), from, to, status, error, cv::Size(w, w),
-                               options_.track_levels,
-                               lk_stop, cv::OPTFLOW_USE_INITIAL_FLOW, 1e-3);
-      std::vector<cv::Point2f> back = from;
-      cv::calcOpticalFlowPyrLK(CurrentPyramid(), ReferencePyramid(), to, back, back_status, error, cv::Size(w, w), 1, lk_stop,
-                               cv::OPTFLOW_USE_INITIAL_FLOW, 1e-3);
-      const float fb2 = options_.track_max_fb_error_px * options_.track_max_fb_error_px;
-      for (size_t j = 0; j < from.size(); ++j) {
-        const float dx = back[j].x - from[j].x, dy = back[j].y - from[j].y;
-        if (!status[j] || !back_status[j] || !(dx * dx + dy * dy <= fb2)) continue;
-        if (to[j].x < margin || to[j].y < margin || to[j].x > left.cols - 1 - margin || to[j].y > left.rows - 1 - margin) {
-          continue;
-        }
-        target[which[j]] = to[j];
-        ++step.tracked;
-      }
-    }
-  }
-  std::vector<StereoObservation> frame1, frame2;
-  std::vector<Eigen::Vector2d> points;
-  std::vector<size_t> which;
-  for (size_t i = 0; i < nref; ++i) {
-    if (direct[i] >= 0) {
-      frame1.push_back(reference_.observations[i]);
-      frame2.push_back(current.observations[static_cast<size_t>(direct[i])]);
-    } else if (target[i].x >= 0.0f) {
-      points.emplace_back(target[i].x, target[i].y);
-      which.push_back(i);
-    }
-  }
-  const std::vector<StereoCorrespondence> c = MatchSparseStereo(left, right, points, options_.correlation);
-  for (size_t j = 0; j < c.size(); ++j) {
-    if (!c[j].valid) continue;
-    frame1.push_back(reference_.observations[which[j]]);
-    frame2.push_back({c[j].left.x(), c[j].left.y(), c[j].right.x(), c[j].right.y()});
-  }
-  step.temporal_matches = static_cast<int>(frame1.size());
+  const std::vector<cv::Point2f> predicted = prior ? PredictReferencePoints(*prior) : std::vector<cv::Point2f>{};
+  const std::vector<Match> matches = MatchTemporal(current, predicted);
+  ReferenceLinks links = RefineMatches(matches, &current);
+  if (prior && options_.track_with_prior) step.tracked = TrackFromPrior(predicted, &current, &links);
+  const Correspondences correspondences = ReobserveInRight(links, current, right);
+  step.temporal_matches = static_cast<int>(correspondences.reference.size());
   step.ms_temporal = MsSince(t0);
 
-  t0 = Clock::now();
-  const StereoStepResult r = EstimateStereoStep(geometry_, frame1, frame2, options_.step);
-  step.ms_motion = MsSince(t0);
-  step.ok = r.motion.success;
-  if (step.ok) {
-    step.motion = r.motion.cam1_from_cam2;
-    step.covariance = r.motion.covariance;
-    step.inliers = r.motion.inliers;
-    step.rms_error_m = r.motion.rms_error_m;
-    step.chi2_per_dof = r.motion.chi2_per_dof;
-  } else {
-    step.reason = r.motion.failure_reason;
-  }
-  adopt();
+  EstimateMotion(correspondences, &step);
+  // Also after a failed step: the frame is good, the motion to it unknown.
+  AdoptReference(std::move(current), &step);
   return finish(step);
+}
+
+// A frame that cannot be measured is reported and never becomes the
+// reference, so the next good frame is measured against the last good one.
+std::optional<std::string> StereoVisualOdometry::RejectUnusableFrame(const cv::Mat& left, const cv::Mat& right) const {
+  if (left.empty() || right.empty() || left.type() != CV_8UC1 || right.type() != CV_8UC1 ||
+      left.size() != right.size()) {
+    return "unreadable frame (expected two 8-bit grey images of one size)";
+  }
+  // Black, saturated or covered: nothing to measure.
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(left, mean, stddev);
+  if (stddev[0] < options_.min_image_stddev) {
+    return fmt::format("black or featureless frame (grey-level spread {:.2f} DN)", stddev[0]);
+  }
+  // The same image again (a duplicated frame from the logger): a zero
+  // motion would be measured, which the rover did not make.
+  if (has_reference_ && reference_.left.size() == left.size()) {
+    const double mad = cv::norm(left, reference_.left, cv::NORM_L1) / static_cast<double>(left.total());
+    if (mad < options_.duplicate_frame_mad) return "duplicated frame (identical to the reference frame)";
+  }
+  return std::nullopt;
+}
+
+StereoVisualOdometry::FrameData StereoVisualOdometry::Analyse(const cv::Mat& left, const cv::Mat& right,
+                                                              StereoVoStep* step) const {
+  auto t0 = Clock::now();
+  const Features candidates = DetectBucketed(left);
+  step->features = candidates.size();
+  step->ms_features = MsSince(t0);
+
+  t0 = Clock::now();
+  FrameData frame;
+  MatchInRight(candidates, left, right, &frame);
+  step->stereo_points = static_cast<int>(frame.observations.size());
+  step->ms_stereo = MsSince(t0);
+  return frame;
+}
+
+// Bucketed before they are described: descriptors are the costly part, and
+// most detections fall in a few textured cells that bucketing thins out.
+Features StereoVisualOdometry::DetectBucketed(const cv::Mat& left) const {
+  const std::vector<Keypoint> detected = extractor_->Detect(left);
+  return extractor_->Describe(left,
+                              SelectKeypoints(detected, BucketFeatures(detected, left.size(), options_.bucketing)));
+}
+
+// Only features seen in both images are kept: a point without a depth
+// cannot constrain the 3-D alignment.
+void StereoVisualOdometry::MatchInRight(const Features& candidates, const cv::Mat& left, const cv::Mat& right,
+                                        FrameData* frame) const {
+  std::vector<int> selected;
+  if (options_.stereo_matching == "correlation") {
+    std::vector<Eigen::Vector2d> points;
+    points.reserve(candidates.keypoints.size());
+    for (const Keypoint& k : candidates.keypoints) points.emplace_back(k.pt.x, k.pt.y);
+    const std::vector<StereoCorrespondence> c = MatchSparseStereo(left, right, points, options_.correlation);
+    for (size_t i = 0; i < c.size(); ++i) {
+      if (!c[i].valid) continue;
+      selected.push_back(static_cast<int>(i));
+      frame->observations.push_back({c[i].left.x(), c[i].left.y(), c[i].right.x(), c[i].right.y()});
+    }
+  } else {
+    const Features right_features = extractor_->Extract(right);
+    StereoMatchConstraint band;
+    band.max_row_difference = options_.stereo_max_row_difference_px;
+    band.min_disparity = static_cast<float>(options_.correlation.min_disparity);
+    band.max_disparity = static_cast<float>(options_.correlation.max_disparity);
+    for (const Match& m : MatchStereo(candidates, right_features, band, options_.stereo_descriptor_match)) {
+      selected.push_back(m.query);
+      const cv::Point2f& l = candidates.keypoints[static_cast<size_t>(m.query)].pt;
+      const cv::Point2f& r = right_features.keypoints[static_cast<size_t>(m.train)].pt;
+      frame->observations.push_back({l.x, l.y, r.x, r.y});
+    }
+  }
+  frame->features = SelectFeatures(candidates, selected);
+}
+
+// Where the prior puts each reference point in the current left image, to
+// search for it there; NaN where the point has no depth or falls behind the
+// camera.
+std::vector<cv::Point2f> StereoVisualOdometry::PredictReferencePoints(const Rigid3d& prior) const {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::vector<cv::Point2f> predicted(reference_.observations.size(), cv::Point2f(nan, nan));
+  const Rigid3d cur_from_ref = prior.Inverse();
+  for (size_t i = 0; i < predicted.size(); ++i) {
+    const TriangulatedPoint p = Triangulate(geometry_, reference_.observations[i], options_.step.triangulation);
+    if (!p.ok()) continue;
+    const Eigen::Vector3d p_in_cur = cur_from_ref * p.point;
+    if (p_in_cur.z() <= 1e-3) continue;
+    const StereoObservation o = ProjectToStereo(geometry_, p_in_cur);
+    predicted[i] = {static_cast<float>(o.u_left), static_cast<float>(o.v_left)};
+  }
+  return predicted;
+}
+
+// Reference features to current ones by descriptor; within prior_radius_px
+// of the prediction when there is one (fewer wrong matches over repeated
+// texture, and faster), else over the whole image.
+std::vector<Match> StereoVisualOdometry::MatchTemporal(const FrameData& current,
+                                                       const std::vector<cv::Point2f>& predicted) const {
+  if (predicted.empty()) return MatchDescriptors(reference_.features, current.features, options_.temporal_match);
+  return MatchWithPrior(reference_.features, current.features, predicted, options_.prior_radius_px,
+                        options_.temporal_match);
+}
+
+// Detector positions repeat to a few tenths of a pixel between frames; the
+// reference patch tracked from the matched keypoint lands on the same scene
+// point to a few hundredths, which is what the motion's accuracy rests on.
+// A refined point is found again in the right image (ReobserveInRight);
+// without refinement a match keeps the current feature's own observation.
+StereoVisualOdometry::ReferenceLinks StereoVisualOdometry::RefineMatches(const std::vector<Match>& matches,
+                                                                         FrameData* current) {
+  const size_t nref = reference_.observations.size();
+  ReferenceLinks links{std::vector<int>(nref, -1), std::vector<cv::Point2f>(nref, cv::Point2f(-1.0f, -1.0f))};
+  if (!options_.refine_temporal || matches.empty()) {
+    for (const Match& m : matches) links.feature[static_cast<size_t>(m.query)] = m.train;
+    return links;
+  }
+  std::vector<cv::Point2f> from, matched;
+  for (const Match& m : matches) {
+    const StereoObservation& a = reference_.observations[static_cast<size_t>(m.query)];
+    const StereoObservation& b = current->observations[static_cast<size_t>(m.train)];
+    from.emplace_back(static_cast<float>(a.u_left), static_cast<float>(a.v_left));
+    matched.emplace_back(static_cast<float>(b.u_left), static_cast<float>(b.v_left));
+  }
+  const std::vector<LkTrack> refined =
+      TrackPoints(PyramidOf(&reference_), PyramidOf(current), from, matched, refine_options_);
+  const float max_shift2 = options_.refine_max_shift_px * options_.refine_max_shift_px;
+  for (size_t i = 0; i < matches.size(); ++i) {
+    const float dx = refined[i].point.x - matched[i].x, dy = refined[i].point.y - matched[i].y;
+    if (!refined[i].ok || !(dx * dx + dy * dy <= max_shift2)) continue;
+    links.left_pixel[static_cast<size_t>(matches[i].query)] = refined[i].point;
+  }
+  return links;
+}
+
+// Detectors repeat only part of their keypoints over a long step; tracking
+// every remaining reference point from its predicted position adds far more
+// correspondences, and the forward-backward check (Kalal et al., ICPR 2010)
+// drops the tracks that drifted. Points whose window would leave the image
+// are not tracked: LK would fit the border. Returns how many were added.
+int StereoVisualOdometry::TrackFromPrior(const std::vector<cv::Point2f>& predicted, FrameData* current,
+                                         ReferenceLinks* links) {
+  const cv::Mat& image = current->left;
+  const float margin = 0.5f * static_cast<float>(options_.refine_window_px);
+  const auto outside = [&](const cv::Point2f& p) {
+    return p.x < margin || p.y < margin || p.x > image.cols - 1 - margin || p.y > image.rows - 1 - margin;
+  };
+  std::vector<cv::Point2f> from, guess;
+  std::vector<size_t> which;
+  for (size_t i = 0; i < predicted.size(); ++i) {
+    if (links->left_pixel[i].x >= 0.0f || links->feature[i] >= 0 || !std::isfinite(predicted[i].x)) continue;
+    if (outside(predicted[i])) continue;
+    const StereoObservation& a = reference_.observations[i];
+    from.emplace_back(static_cast<float>(a.u_left), static_cast<float>(a.v_left));
+    guess.push_back(predicted[i]);
+    which.push_back(i);
+  }
+  if (from.empty()) return 0;
+  const std::vector<LkTrack> tracks =
+      TrackPoints(PyramidOf(&reference_), PyramidOf(current), from, guess, track_options_);
+  int tracked = 0;
+  for (size_t j = 0; j < tracks.size(); ++j) {
+    if (!tracks[j].ok || outside(tracks[j].point)) continue;
+    links->left_pixel[which[j]] = tracks[j].point;
+    ++tracked;
+  }
+  return tracked;
+}
+
+// A refined or tracked position is a new left observation; its right one
+// is searched along the row as for a new feature, so both halves of the
+// current observation come from this frame's images.
+StereoVisualOdometry::Correspondences StereoVisualOdometry::ReobserveInRight(const ReferenceLinks& links,
+                                                                             const FrameData& current,
+                                                                             const cv::Mat& right) const {
+  Correspondences out;
+  std::vector<Eigen::Vector2d> points;
+  std::vector<size_t> which;
+  for (size_t i = 0; i < links.feature.size(); ++i) {
+    if (links.feature[i] >= 0) {
+      out.reference.push_back(reference_.observations[i]);
+      out.current.push_back(current.observations[static_cast<size_t>(links.feature[i])]);
+    } else if (links.left_pixel[i].x >= 0.0f) {
+      points.emplace_back(links.left_pixel[i].x, links.left_pixel[i].y);
+      which.push_back(i);
+    }
+  }
+  const std::vector<StereoCorrespondence> c = MatchSparseStereo(current.left, right, points, options_.correlation);
+  for (size_t j = 0; j < c.size(); ++j) {
+    if (!c[j].valid) continue;
+    out.reference.push_back(reference_.observations[which[j]]);
+    out.current.push_back({c[j].left.x(), c[j].left.y(), c[j].right.x(), c[j].right.y()});
+  }
+  return out;
+}
+
+void StereoVisualOdometry::EstimateMotion(const Correspondences& correspondences, StereoVoStep* step) const {
+  const auto t0 = Clock::now();
+  const StereoStepResult r = EstimateStereoStep(geometry_, correspondences.reference, correspondences.current,
+                                                options_.step);
+  step->ms_motion = MsSince(t0);
+  step->ok = r.motion.success;
+  if (step->ok) {
+    step->motion = r.motion.cam1_from_cam2;
+    step->covariance = r.motion.covariance;
+    step->inliers = r.motion.inliers;
+    step->rms_error_m = r.motion.rms_error_m;
+    step->chi2_per_dof = r.motion.chi2_per_dof;
+  } else {
+    step->reason = r.motion.failure_reason;
+  }
+}
+
+// Only a frame with enough stereo points can be measured against; the
+// caller checks that.
+void StereoVisualOdometry::AdoptReference(FrameData current, StereoVoStep* step) {
+  reference_ = std::move(current);
+  has_reference_ = true;
+  step->became_reference = true;
+}
+
+// Built once per image: a frame is tracked into as the current frame and
+// from as the next step's reference, and keeps its pyramid in between.
+const LkPyramid& StereoVisualOdometry::PyramidOf(FrameData* frame) const {
+  if (frame->pyramid.empty()) frame->pyramid = BuildLkPyramid(frame->left, track_options_);
+  return frame->pyramid;
 }
 
 }  // namespace traverse

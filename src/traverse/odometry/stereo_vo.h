@@ -4,14 +4,19 @@
 // navigation", IEEE J. Robotics & Automation 3(3), 1987):
 //
 //   1. features in the rectified left image (SURF by default; SIFT or ORB),
-//      bucketed so they spread over the image;
+//      bucketed so they spread over the image, and only the kept ones
+//      described;
 //   2. stereo: each feature found in the right image along its epipolar row
 //      (ZNCC search over the disparity range, left-right check, sub-pixel
 //      refinement; stereo/sparse_stereo.h), or by descriptor matching within
 //      the epipolar band (`stereo_matching = "descriptor"`);
 //   3. temporal: the previous frame's stereo features matched to the
 //      current ones by descriptor (ratio test, mutual check), within a radius
-//      of where the motion prior puts them when one is given;
+//      of where the motion prior puts them when one is given; each match
+//      refined by tracking the reference patch (pyramidal Lucas-Kanade,
+//      features/lk_tracker.h), and with a prior every other reference point
+//      tracked from its predicted position under a forward-backward check;
+//      tracked points are found again in the right image;
 //   4. the step: triangulation with a 3x3 covariance per point, RANSAC on
 //      3-D-3-D correspondences with the 3-point solver, and the
 //      maximum-likelihood alignment weighted by each point's inverse
@@ -36,6 +41,8 @@
 // good frame is measured against the last good one.
 #pragma once
 
+#include <algorithm>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -44,6 +51,7 @@
 #include <opencv2/core/mat.hpp>
 
 #include "traverse/features/feature.h"
+#include "traverse/features/lk_tracker.h"
 #include "traverse/features/matching.h"
 #include "traverse/geometry/rigid3.h"
 #include "traverse/odometry/motion_estimation.h"
@@ -146,14 +154,44 @@ class StereoVisualOdometry {
     Features features;                          // stereo-matched left features only
     std::vector<StereoObservation> observations;  // one per feature
     cv::Mat left;                               // for the duplicate test and tracking
-    std::vector<cv::Mat> pyramid;               // LK pyramid of `left`, built on first use
+    LkPyramid pyramid;                          // of `left`, built on first use
     int64_t id = -1;
   };
+  // Where each reference point lies in the current frame, by index of the
+  // reference point: a current feature (whose own stereo observation
+  // serves), or a position in the current left image still to be found in
+  // the right image; at most one of the two.
+  struct ReferenceLinks {
+    std::vector<int> feature;             // current feature index; -1: none
+    std::vector<cv::Point2f> left_pixel;  // x < 0: none
+  };
+  // Matching 3-D observations of the reference and the current frame.
+  struct Correspondences {
+    std::vector<StereoObservation> reference, current;
+  };
+
+  // The steps of Process(), in order.
+  std::optional<std::string> RejectUnusableFrame(const cv::Mat& left, const cv::Mat& right) const;
   FrameData Analyse(const cv::Mat& left, const cv::Mat& right, StereoVoStep* step) const;
+  Features DetectBucketed(const cv::Mat& left) const;
+  void MatchInRight(const Features& candidates, const cv::Mat& left, const cv::Mat& right, FrameData* frame) const;
+  std::vector<cv::Point2f> PredictReferencePoints(const Rigid3d& prior) const;
+  std::vector<Match> MatchTemporal(const FrameData& current, const std::vector<cv::Point2f>& predicted) const;
+  ReferenceLinks RefineMatches(const std::vector<Match>& matches, FrameData* current);
+  int TrackFromPrior(const std::vector<cv::Point2f>& predicted, FrameData* current, ReferenceLinks* links);
+  Correspondences ReobserveInRight(const ReferenceLinks& links, const FrameData& current, const cv::Mat& right) const;
+  void EstimateMotion(const Correspondences& correspondences, StereoVoStep* step) const;
+  void AdoptReference(FrameData current, StereoVoStep* step);
+
+  const LkPyramid& PyramidOf(FrameData* frame) const;
+  int MinStereoPoints() const { return std::max(options_.step.motion.min_inliers, 3); }
 
   RectifiedGeometry geometry_;
   StereoVoOptions options_;
   std::unique_ptr<FeatureExtractor> extractor_;
+  // Tracking from the motion prior (built with its levels, which the
+  // pyramids are made for) and the refinement of descriptor matches.
+  LkTrackerOptions track_options_, refine_options_;
   FrameData reference_;
   bool has_reference_ = false;
 };

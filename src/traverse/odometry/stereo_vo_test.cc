@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <numbers>
 #include <opencv2/imgcodecs.hpp>
 
 #include "test_support.h"
@@ -17,7 +18,7 @@
 namespace traverse {
 namespace {
 
-constexpr double kDeg = M_PI / 180.0;
+constexpr double kDeg = std::numbers::pi / 180.0;
 constexpr int kWidth = 640, kHeight = 480;
 
 PinholeCamera Camera() {
@@ -140,6 +141,26 @@ TEST_F(RenderedSteps, DescriptorStereoMatchingAndAMotionPriorAgree) {
   ExpectMotionNear(step.motion, TrueMotion(0, 1), 0.003, 0.08);
 }
 
+// With a prior, the reference points no descriptor match found are tracked
+// from their predicted positions (LK, forward-backward checked) and join the
+// correspondences; without one nothing is tracked.
+TEST_F(RenderedSteps, APriorAddsTrackedPoints) {
+  const Rigid3d off(Eigen::Quaterniond(Eigen::AngleAxisd(0.5 * kDeg, Eigen::Vector3d::UnitY())),
+                    Eigen::Vector3d(0.0, 0.0, 0.02));
+  const Rigid3d prior = TrueMotion(0, 1) * off;
+  StereoVisualOdometry with(Geometry(), StereoVoOptions{}), without(Geometry(), StereoVoOptions{});
+  with.Process(0, (*images_)[0].left, (*images_)[0].right);
+  without.Process(0, (*images_)[0].left, (*images_)[0].right);
+  const StereoVoStep a = with.Process(1, (*images_)[1].left, (*images_)[1].right, prior);
+  const StereoVoStep b = without.Process(1, (*images_)[1].left, (*images_)[1].right);
+  ASSERT_TRUE(a.ok) << a.reason;
+  ASSERT_TRUE(b.ok) << b.reason;
+  EXPECT_GT(a.tracked, 20);
+  EXPECT_EQ(b.tracked, 0);
+  EXPECT_GT(a.temporal_matches, b.temporal_matches);
+  ExpectMotionNear(a.motion, TrueMotion(0, 1), 0.002, 0.05);
+}
+
 TEST_F(RenderedSteps, BlackAndDuplicatedFramesFailAndKeepTheReference) {
   StereoVisualOdometry vo(Geometry(), StereoVoOptions{});
   vo.Process(0, (*images_)[0].left, (*images_)[0].right);
@@ -170,6 +191,12 @@ TEST(StereoVoOptions, BadOptionsAndCalibrationAreRefusedByName) {
   o = {};
   o.stereo_matching = "sgm";
   EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("--stereo-matching"), std::string::npos);
+  o = {};
+  o.track_max_fb_error_px = 0.0f;
+  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("--track-max-fb-error"), std::string::npos);
+  o = {};
+  o.track_levels = -1;  // not a command-line option: named by the tracker's options
+  EXPECT_NE(testing::ErrorMessage([&] { StereoVisualOdometry(Geometry(), o); }).find("levels"), std::string::npos);
   RectifiedGeometry zero_baseline = Geometry();
   zero_baseline.baseline_m = 0.0;
   EXPECT_NE(testing::ErrorMessage([&] { StereoVisualOdometry(zero_baseline, StereoVoOptions{}); }).find("baseline"),
