@@ -77,6 +77,8 @@
 #include <utility>
 #include <vector>
 
+#include "traverse/util/random.h"
+
 namespace traverse {
 
 // What an estimator's CheckSample says of a minimal sample.
@@ -161,28 +163,10 @@ struct RansacLoopReport {
 
 namespace ransac_internal {
 
-// Uniform integer in [0, n), n ≥ 1, from a 64-bit generator, by Lemire's
-// multiply-and-reject ("Fast random integer generation in an interval", ACM
-// TOMACS 2019). Unlike std::uniform_int_distribution its output is the same on
-// every standard library, so RANSAC is reproducible across compilers for a
-// given seed. Self-contained on purpose, until a shared util/random.h takes it
-// over: the call sequence on the generator must stay exactly this one, or
-// every seeded result (trajectories, test expectations) changes.
-inline uint64_t UniformIndex(std::mt19937_64& rng, uint64_t n) {
-  unsigned __int128 m = static_cast<unsigned __int128>(rng()) * n;
-  uint64_t low = static_cast<uint64_t>(m);
-  if (low < n) {
-    const uint64_t threshold = (0 - n) % n;
-    while (low < threshold) {
-      m = static_cast<unsigned __int128>(rng()) * n;
-      low = static_cast<uint64_t>(m);
-    }
-  }
-  return static_cast<uint64_t>(m >> 64);
-}
-
 // sample.size() distinct indices in [0, n) (n ≥ sample.size(), unchecked):
-// each drawn by UniformIndex and drawn again while it repeats an earlier one,
+// each drawn by UniformIndex (util/random.h: Lemire's multiply-and-reject,
+// the same on every standard library; the call sequence on the generator
+// must stay this one, or every seeded result changes) and drawn again while it repeats an earlier one,
 // in order — so a sample is uniform over the ordered distinct tuples.
 inline void SampleIndices(std::mt19937_64& rng, size_t n, std::span<size_t> sample) {
   for (size_t k = 0; k < sample.size(); ++k) {

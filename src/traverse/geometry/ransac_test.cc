@@ -357,7 +357,7 @@ TEST(RansacSampling, DistinctIndicesInRangeAndAFixedSequence) {
   // The sequence itself is pinned: seeded RANSAC results everywhere depend on it.
   std::mt19937_64 fixed(0);
   std::vector<uint64_t> first;
-  for (int k = 0; k < 8; ++k) first.push_back(ransac_internal::UniformIndex(fixed, 1000));
+  for (int k = 0; k < 8; ++k) first.push_back(UniformIndex(fixed, 1000));
   EXPECT_EQ(first, (std::vector<uint64_t>{159, 992, 39, 597, 542, 57, 631, 423}));
 }
 

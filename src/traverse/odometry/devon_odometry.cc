@@ -16,9 +16,10 @@ namespace {
 
 double Degrees(double rad) { return rad * 180.0 / std::numbers::pi; }
 
-// The two stereo frames of a step's match quads.
-void SplitQuads(const std::vector<MatchQuad>& matches, std::vector<StereoObservation>* frame1,
-                std::vector<StereoObservation>* frame2) {
+}  // namespace
+
+void SplitMatchQuads(const std::vector<MatchQuad>& matches, std::vector<StereoObservation>* frame1,
+                     std::vector<StereoObservation>* frame2) {
   frame1->resize(matches.size());
   frame2->resize(matches.size());
   for (size_t i = 0; i < matches.size(); ++i) {
@@ -27,8 +28,6 @@ void SplitQuads(const std::vector<MatchQuad>& matches, std::vector<StereoObserva
     (*frame2)[i] = {m.u_left2, m.v_left2, m.u_right2, m.v_right2};
   }
 }
-
-}  // namespace
 
 Rigid3d DevonRoverFromCamera(double pitch_rad) {
   const Eigen::Matrix3d level = Eigen::AngleAxisd(pitch_rad, Eigen::Vector3d::UnitY()).toRotationMatrix();
@@ -55,7 +54,7 @@ OdometryReport RunDevonOdometry(const DevonSequence& seq, const StereoStepOption
   for (size_t k = 0; k < seq.steps.size(); ++k) {
     const StepMatches& s = seq.steps[k];
     const Stopwatch::TimePoint t0 = Stopwatch::Now();
-    SplitQuads(s.matches, &frame1, &frame2);
+    SplitMatchQuads(s.matches, &frame1, &frame2);
     StereoStepResult r = EstimateStereoStep(geometry, frame1, frame2, options);
     FrameRecord f;
     f.ms = MsSince(t0);

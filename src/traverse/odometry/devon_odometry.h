@@ -12,6 +12,8 @@
 // have no wheels).
 #pragma once
 
+#include <vector>
+
 #include "traverse/geometry/rigid3.h"
 #include "traverse/io/devon.h"
 #include "traverse/odometry/motion_estimation.h"
@@ -23,6 +25,11 @@ namespace traverse {
 // (RoverFromForwardCameraRotation) turned by `pitch_rad` about the rover's
 // y axis, so that the median direction of travel is level.
 Rigid3d DevonRoverFromCamera(double pitch_rad);
+
+// The two stereo frames of a step's match quads: (uL1, vL1, uR1, vR1) into
+// frame1, (uL2, vL2, uR2, vR2) into frame2, for EstimateStereoStep.
+void SplitMatchQuads(const std::vector<MatchQuad>& matches, std::vector<StereoObservation>* frame1,
+                     std::vector<StereoObservation>* frame2);
 
 OdometryReport RunDevonOdometry(const DevonSequence& sequence, const StereoStepOptions& options);
 

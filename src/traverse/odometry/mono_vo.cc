@@ -1,9 +1,9 @@
 #include "traverse/odometry/mono_vo.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <limits>
+#include <numbers>
 
 #include <fmt/format.h>
 #include <opencv2/calib3d.hpp>
@@ -15,11 +15,11 @@
 #include "traverse/util/check.h"
 #include "traverse/util/error.h"
 #include "traverse/util/options.h"
+#include "traverse/util/stopwatch.h"
 
 namespace traverse {
 namespace {
 
-using Clock = std::chrono::steady_clock;
 
 // One pyramid level of a frame: intensity and central-difference gradients,
 // interleaved (I, gx, gy) per pixel so one bilinear lookup reads all three.
@@ -667,7 +667,7 @@ struct MonoVisualOdometry::State {
     const double range = options.search_range * centre.norm();
     const int n = 8;
     const int m = options.search_yaw_deg > 0 ? 2 : 0;
-    const double yaw_step = m > 0 ? options.search_yaw_deg * M_PI / 180.0 / m : 0.0;
+    const double yaw_step = m > 0 ? options.search_yaw_deg * std::numbers::pi / 180.0 / m : 0.0;
     struct Candidate {
       Rigid3d pose;
       int centre, turn, shift;  // grid position (the centre itself: turn = shift = 0)
@@ -755,7 +755,7 @@ struct MonoVisualOdometry::State {
     double sigma = std::numeric_limits<double>::infinity();
     step->level_iterations.clear();
     const bool tilt = options.plane_tilt_sigma_deg > 0.0;
-    const double tilt_sigma = options.plane_tilt_sigma_deg * M_PI / 180.0;
+    const double tilt_sigma = options.plane_tilt_sigma_deg * std::numbers::pi / 180.0;
     for (int l = top; l >= 0; --l) {
       const Level& lv = levels[static_cast<size_t>(l)];
       const Points& p = points[static_cast<size_t>(l)];
@@ -866,7 +866,7 @@ struct MonoVisualOdometry::State {
         Accumulate(levels[0], points[0], *T, *a, *b, 0.0, false, tilt ? &pt : nullptr, nullptr, nullptr, &abs_res);
     step->visible = fin.visible;
     step->residual_rms_dn = fin.rms;
-    if (tilt) step->plane_tilt_deg = TiltAngles(*normal) * (180.0 / M_PI);
+    if (tilt) step->plane_tilt_deg = TiltAngles(*normal) * (180.0 / std::numbers::pi);
   }
 };
 
@@ -893,12 +893,12 @@ int64_t MonoVisualOdometry::reference_id() const { return state_->has_reference 
 const GroundPatch& MonoVisualOdometry::patch() const { return state_->seed; }
 
 MonoVoStep MonoVisualOdometry::Process(int64_t id, const cv::Mat& image, const std::optional<Rigid3d>& prior) {
-  const auto t0 = Clock::now();
+  const Stopwatch::TimePoint t0 = Stopwatch::Now();
   State& s = *state_;
   MonoVoStep step;
   step.reference_id = reference_id();
   auto done = [&] {
-    step.ms_total = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+    step.ms_total = MsSince(t0);
     return step;
   };
   if (image.empty() || image.type() != CV_8UC1) {

@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <numbers>
 #include <random>
 
 #include <opencv2/imgproc.hpp>
@@ -22,7 +23,7 @@
 namespace traverse {
 namespace {
 
-constexpr double kDeg = M_PI / 180.0;
+constexpr double kDeg = std::numbers::pi / 180.0;
 
 // The side-looking camera of the flat-ground scenarios.
 struct Rig {

@@ -1,5 +1,7 @@
 #include "traverse/odometry/motion_estimation.h"
 
+#include "traverse/odometry/devon_odometry.h"
+
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
@@ -785,10 +787,7 @@ RawStepEstimate RawEstimate(const DevonCalibration& c, const std::vector<MatchQu
 StereoStepResult EstimateDevonStep(const RectifiedGeometry& geometry, const std::vector<MatchQuad>& matches,
                                    const StereoStepOptions& options) {
   std::vector<StereoObservation> frame1, frame2;
-  for (const MatchQuad& m : matches) {
-    frame1.push_back({m.u_left1, m.v_left1, m.u_right1, m.v_right1});
-    frame2.push_back({m.u_left2, m.v_left2, m.u_right2, m.v_right2});
-  }
+  SplitMatchQuads(matches, &frame1, &frame2);
   return EstimateStereoStep(geometry, frame1, frame2, options);
 }
 

@@ -1,6 +1,5 @@
 #include "traverse/odometry/stereo_vo.h"
 
-#include <chrono>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -10,13 +9,11 @@
 
 #include "traverse/util/error.h"
 #include "traverse/util/options.h"
+#include "traverse/util/stopwatch.h"
 
 namespace traverse {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-double MsSince(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
 
 }  // namespace
 
@@ -129,7 +126,7 @@ void StereoVisualOdometry::Reset() {
 
 StereoVoStep StereoVisualOdometry::Process(int64_t id, const cv::Mat& left, const cv::Mat& right,
                                            const std::optional<Rigid3d>& prior) {
-  const auto start = Clock::now();
+  const auto start = Stopwatch::Now();
   StereoVoStep step;
   step.first = !has_reference_;
   if (has_reference_) step.reference_id = reference_.id;
@@ -159,7 +156,7 @@ StereoVoStep StereoVisualOdometry::Process(int64_t id, const cv::Mat& left, cons
     return finish(step);
   }
 
-  auto t0 = Clock::now();
+  auto t0 = Stopwatch::Now();
   const std::vector<cv::Point2f> predicted = prior ? PredictReferencePoints(*prior) : std::vector<cv::Point2f>{};
   const std::vector<Match> matches = MatchTemporal(current, predicted);
   ReferenceLinks links = RefineMatches(matches, &current);
@@ -198,12 +195,12 @@ std::optional<std::string> StereoVisualOdometry::RejectUnusableFrame(const cv::M
 
 StereoVisualOdometry::FrameData StereoVisualOdometry::Analyse(const cv::Mat& left, const cv::Mat& right,
                                                               StereoVoStep* step) const {
-  auto t0 = Clock::now();
+  auto t0 = Stopwatch::Now();
   const Features candidates = DetectBucketed(left);
   step->features = candidates.size();
   step->ms_features = MsSince(t0);
 
-  t0 = Clock::now();
+  t0 = Stopwatch::Now();
   FrameData frame;
   MatchInRight(candidates, left, right, &frame);
   step->stereo_points = static_cast<int>(frame.observations.size());
@@ -371,7 +368,7 @@ StereoVisualOdometry::Correspondences StereoVisualOdometry::ReobserveInRight(con
 }
 
 void StereoVisualOdometry::EstimateMotion(const Correspondences& correspondences, StereoVoStep* step) const {
-  const auto t0 = Clock::now();
+  const auto t0 = Stopwatch::Now();
   const StereoStepResult r = EstimateStereoStep(geometry_, correspondences.reference, correspondences.current,
                                                 options_.step);
   step->ms_motion = MsSince(t0);
