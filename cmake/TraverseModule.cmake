@@ -1,10 +1,13 @@
 # traverse_module(<name> SRCS ... [DEPS ...] [TESTS ...] [TEST_DEPS ...])
 #
 # Declares the library target traverse_<name> from an explicit source list,
-# linked PUBLIC to DEPS (other traverse_* modules or external targets), and,
+# linked PUBLIC to DEPS: exactly the traverse_* modules its production files
+# include (all above it in ARCHITECTURE.md's layer table) and the external
+# targets they use directly; scripts/check_layers.py checks both lists. And,
 # when tests are enabled, one GoogleTest program traverse_<name>_test from
-# TESTS. Every test gets TRAVERSE_DATA_DIR in its environment and the label
-# "unit".
+# TESTS, also linked to TEST_DEPS (what only the tests use, e.g. traverse_sim
+# for ground truth: modules above this one). Every test gets
+# TRAVERSE_DATA_DIR in its environment and the label "unit".
 function(traverse_module name)
   cmake_parse_arguments(M "" "" "SRCS;DEPS;TESTS;TEST_DEPS" ${ARGN})
   add_library(traverse_${name} STATIC ${M_SRCS})

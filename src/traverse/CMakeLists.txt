@@ -1,5 +1,7 @@
-# Modules, lowest layer first (ARCHITECTURE.md). A module may link only the
-# modules added before it.
+# Modules, lowest layer first, in the order of ARCHITECTURE.md's layer table.
+# A module links exactly the modules its production files include, all added
+# before it; scripts/check_layers.py (ctest label "lint") keeps the table, the
+# includes and the DEPS lists in agreement.
 if(TRAVERSE_BUILD_TESTS)
   add_subdirectory(${PROJECT_SOURCE_DIR}/tests/support ${CMAKE_BINARY_DIR}/tests/support)
 endif()
@@ -8,10 +10,10 @@ add_subdirectory(geometry)
 add_subdirectory(camera)
 add_subdirectory(image)
 add_subdirectory(io)
+add_subdirectory(sim)
 add_subdirectory(features)
 add_subdirectory(stereo)
 add_subdirectory(odometry)
-add_subdirectory(sim)
 add_subdirectory(app)
 
 # libtraverse: every module in one link target.

@@ -7,7 +7,8 @@ traverse_module(app
     odometry_command.cc
     simulate_command.cc
   DEPS
-    traverse_sim traverse_odometry
+    traverse_util traverse_camera traverse_io traverse_sim traverse_odometry
+    CLI11::CLI11 fmt::fmt opencv_core
 )
 target_compile_definitions(traverse_app PRIVATE TRAVERSE_DEFAULT_DATA_DIR="${TRAVERSE_DATA_DIR}")
 

@@ -5,8 +5,11 @@ traverse_module(features
     opencv_features.cc
     surf.cc
   DEPS
-    traverse_io traverse_image opencv_features2d
+    traverse_util traverse_image
+    Eigen3::Eigen fmt::fmt opencv_core opencv_features2d
   TESTS
     features_test.cc
     surf_test.cc
+  TEST_DEPS
+    opencv_imgcodecs opencv_imgproc
 )

@@ -4,7 +4,8 @@ traverse_module(image
     integral.cc
     pyramid.cc
   DEPS
-    traverse_camera opencv_imgproc
+    traverse_util
+    fmt::fmt opencv_core opencv_imgproc
   TESTS
     image_test.cc
 )

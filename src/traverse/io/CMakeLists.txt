@@ -11,7 +11,8 @@ traverse_module(io
     pds3.cc
     trajectory_io.cc
   DEPS
-    traverse_camera opencv_imgcodecs GDAL::GDAL nlohmann_json::nlohmann_json
+    traverse_util traverse_geometry traverse_camera
+    Eigen3::Eigen fmt::fmt spdlog::spdlog nlohmann_json::nlohmann_json opencv_core opencv_imgcodecs GDAL::GDAL
   TESTS
     dataset_test.cc
     devon_test.cc

@@ -7,7 +7,9 @@ traverse_module(odometry
     stereo_vo.cc
     vo_runner.cc
   DEPS
-    traverse_stereo opencv_video
+    traverse_util traverse_geometry traverse_camera traverse_image traverse_io traverse_features traverse_stereo
+    Eigen3::Eigen fmt::fmt spdlog::spdlog nlohmann_json::nlohmann_json
+    opencv_core opencv_calib3d opencv_imgcodecs opencv_imgproc opencv_video
   TESTS
     dead_reckoning_test.cc
     metrics_test.cc

@@ -12,7 +12,8 @@ traverse_module(sim
     surface.cc
     terrain.cc
   DEPS
-    traverse_odometry opencv_imgproc opencv_imgcodecs
+    traverse_util traverse_geometry traverse_camera traverse_io
+    Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json opencv_core opencv_imgproc opencv_imgcodecs
   TESTS
     gpr_sim_test.cc
     motion_test.cc

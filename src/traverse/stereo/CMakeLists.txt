@@ -3,7 +3,8 @@ traverse_module(stereo
     sparse_stereo.cc
     triangulation.cc
   DEPS
-    traverse_features
+    traverse_util traverse_camera
+    Eigen3::Eigen fmt::fmt opencv_core opencv_imgproc
   TESTS
     sparse_stereo_test.cc
     triangulation_test.cc

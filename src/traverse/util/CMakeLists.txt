@@ -8,7 +8,7 @@ traverse_module(util
     text.cc
     thread_pool.cc
   DEPS
-    spdlog::spdlog fmt::fmt CLI11::CLI11 nlohmann_json::nlohmann_json Threads::Threads
+    spdlog::spdlog CLI11::CLI11 nlohmann_json::nlohmann_json Threads::Threads
   TESTS
     util_test.cc
 )
