@@ -10,5 +10,6 @@ traverse_module(util
   DEPS
     spdlog::spdlog CLI11::CLI11 nlohmann_json::nlohmann_json Threads::Threads
   TESTS
+    options_test.cc
     util_test.cc
 )

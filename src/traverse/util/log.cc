@@ -3,15 +3,38 @@
 #include <spdlog/sinks/basic_file_sink.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 
+#include <algorithm>
+#include <memory>
+#include <string>
+#include <vector>
+
 #include "traverse/util/error.h"
+#include "traverse/util/options.h"
 
 namespace traverse {
+namespace {
+
+const EnumNames<spdlog::level::level_enum>& LevelNames() {
+  static const EnumNames<spdlog::level::level_enum> names = {
+      {"trace", spdlog::level::trace}, {"debug", spdlog::level::debug}, {"info", spdlog::level::info},
+      {"warn", spdlog::level::warn},   {"error", spdlog::level::err},   {"off", spdlog::level::off}};
+  return names;
+}
+
+}  // namespace
+
+void LogOptions::Bind(OptionsBinder& binder) {
+  OptionsBinder::Scope scope(binder, "LogOptions");
+  std::vector<std::string> names;
+  for (const auto& entry : LevelNames()) names.push_back(entry.first);
+  binder.Add("log-level", &level, "level", "messages printed on stderr: " + EnumChoices(LevelNames()))
+      ->check(CLI::IsMember(names, CLI::ignore_case));
+}
+
+void LogOptions::Check() const { static_cast<void>(ParseEnum(level, LevelNames(), "LogOptions", "level")); }
 
 void InitLogging(const std::string& level) {
-  const spdlog::level::level_enum lvl = spdlog::level::from_str(level);
-  if (lvl == spdlog::level::off && level != "off") {
-    throw Error("--log-level", "", "one of trace, debug, info, warn, error, off; got '" + level + "'");
-  }
+  const spdlog::level::level_enum lvl = ParseEnum(level, LevelNames(), "LogOptions", "level");
   auto sink = std::make_shared<spdlog::sinks::stderr_color_sink_mt>();
   sink->set_level(lvl);
   auto logger = std::make_shared<spdlog::logger>("traverse", sink);

@@ -9,8 +9,21 @@
 
 namespace traverse {
 
+class OptionsBinder;
+
+// The command line's logging options.
+struct LogOptions {
+  // Level of the messages printed on stderr: trace, debug, info, warn, error
+  // or off.
+  std::string level = "info";
+  // --log-level (a level name; anything else is a command-line error).
+  void Bind(OptionsBinder& binder);
+  // Throws OptionError("LogOptions", "level", ...) for an unknown level name.
+  void Check() const;
+};
+
 // Logs to stderr at `level` ("trace", "debug", "info", "warn", "error", "off").
-// Throws Error for an unknown level name.
+// Throws OptionError("LogOptions", "level", ...) for an unknown level name.
 void InitLogging(const std::string& level = "info");
 
 // Also writes every message (at debug level and above) to `path`, e.g. the
