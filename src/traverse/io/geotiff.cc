@@ -252,6 +252,15 @@ class SidecarGuard {
 
 }  // namespace
 
+void GeoTiffWriteOptions::Check() const {
+  if (compression != "DEFLATE" && compression != "LZW" && compression != "ZSTD" && compression != "NONE") {
+    throw OptionError("GeoTiffWriteOptions", "compression", "DEFLATE, LZW, ZSTD or NONE, got " + compression);
+  }
+  if (tiled && (tile_size < 16 || tile_size % 16 != 0)) {
+    throw OptionError("GeoTiffWriteOptions", "tile_size", fmt::format("a positive multiple of 16, got {}", tile_size));
+  }
+}
+
 void WriteGeoTiff(const std::filesystem::path& path, const GeoRaster& raster, const GeoTiffWriteOptions& options) {
   RegisterGdalOnce();
   const std::string file = path.string();
@@ -263,13 +272,8 @@ void WriteGeoTiff(const std::filesystem::path& path, const GeoRaster& raster, co
   const int bands = data.channels();
   TRV_CHECK(bands >= 1 && bands <= kMaxBands) << file << ": " << bands << " channels";
 
+  options.Check();
   const std::string compression = options.compression;
-  if (compression != "DEFLATE" && compression != "LZW" && compression != "ZSTD" && compression != "NONE") {
-    throw Error(file, "compression", "DEFLATE, LZW, ZSTD or NONE, got " + compression);
-  }
-  if (options.tiled && (options.tile_size < 16 || options.tile_size % 16 != 0)) {
-    throw Error(file, "tile_size", fmt::format("a positive multiple of 16, got {}", options.tile_size));
-  }
   std::optional<OGRSpatialReference> srs;
   if (!raster.crs_wkt.empty()) {
     srs = ParseCrs(raster.crs_wkt);

@@ -109,6 +109,9 @@ struct GeoTiffWriteOptions {
   // square tiles of this many pixels (a multiple of 16); else strips.
   bool tiled = true;
   int tile_size = 256;
+  // Throws OptionError("GeoTiffWriteOptions", field, ...) for an unknown
+  // compression or a tile size that is not a positive multiple of 16.
+  void Check() const;
 };
 
 // Writes `raster` as a GeoTIFF, atomically: GDAL writes to a temporary name
@@ -117,8 +120,8 @@ struct GeoTiffWriteOptions {
 // renamed with it, and a stale sidecar of an earlier file at `path` is
 // removed (GDAL would otherwise apply its georeferencing to the new file).
 // The raster's type and channels must be as GeoRaster documents (checked).
-// Throws Error naming the file for an unparsable crs_wkt, an unwritable
-// location or a failed write.
+// Calls options.Check(). Throws Error naming the file for an unparsable
+// crs_wkt, an unwritable location or a failed write.
 void WriteGeoTiff(const std::filesystem::path& path, const GeoRaster& raster,
                   const GeoTiffWriteOptions& options = {});
 

@@ -309,7 +309,10 @@ TEST(GeoTiffTest, BadInputsNameTheFileAndField) {
   EXPECT_THAT(ErrorMessage([&] { WriteGeoTiff(dir / "no/such/dir/x.tif", MakeDem()); }),
               HasSubstr("x.tif: expected a writable location"));
   EXPECT_THAT(ErrorMessage([&] { WriteGeoTiff(dir / "x.tif", MakeDem(), {.compression = "JPEG2000"}); }),
-              HasSubstr("x.tif: compression: expected DEFLATE, LZW, ZSTD or NONE"));
+              HasSubstr("GeoTiffWriteOptions: compression: expected DEFLATE, LZW, ZSTD or NONE, got JPEG2000"));
+  EXPECT_THAT(ErrorMessage([&] { WriteGeoTiff(dir / "x.tif", MakeDem(), {.tile_size = 100}); }),
+              HasSubstr("GeoTiffWriteOptions: tile_size: expected a positive multiple of 16, got 100"));
+  EXPECT_FALSE(std::filesystem::exists(dir / "x.tif"));
 }
 
 TEST(GeoTiffTest, PixelMapHelpersUseTheCornerConvention) {

@@ -22,9 +22,6 @@ namespace {
 constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-constexpr EvalOptions::Alignment kAlignments[] = {EvalOptions::Alignment::kStart, EvalOptions::Alignment::kSe3,
-                                                  EvalOptions::Alignment::kSim3, EvalOptions::Alignment::kNone};
-
 nlohmann::json Num(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
 
 bool IsFinite(const Rigid3d& pose) { return pose.translation.allFinite() && pose.rotation.coeffs().allFinite(); }
@@ -238,76 +235,52 @@ void ComputeKitti(const Aligned& a, const std::vector<double>& lengths, int step
 
 // -------------------------------------------------------------------- options
 
-std::string_view AlignmentName(EvalOptions::Alignment alignment) {
-  switch (alignment) {
-    case EvalOptions::Alignment::kStart:
-      return "start";
-    case EvalOptions::Alignment::kSe3:
-      return "se3";
-    case EvalOptions::Alignment::kSim3:
-      return "sim3";
-    case EvalOptions::Alignment::kNone:
-      return "none";
-  }
-  return "?";
-}
+std::string AlignmentName(EvalOptions::Alignment alignment) { return EnumName(alignment, kAlignmentNames); }
 
-std::optional<EvalOptions::Alignment> ParseAlignment(std::string_view name) {
-  std::string lower(name);
-  for (char& c : lower) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  for (EvalOptions::Alignment a : kAlignments) {
-    if (lower == AlignmentName(a)) return a;
-  }
-  return std::nullopt;
-}
+std::optional<EvalOptions::Alignment> ParseAlignment(std::string_view name) { return FindEnum(name, kAlignmentNames); }
 
 void EvalOptions::Bind(OptionsBinder& b) {
-  // A transform rather than CLI::CheckedTransformer: that one also accepts
-  // the enum's integer values ("--align 2") and prints them in the help.
-  b.Add("align", &alignment,
-        "alignment before measuring: start (both relative to their first matched pose), se3 / sim3 (Umeyama "
-        "least squares over all matched positions, sim3 with scale), none")
-      ->transform(CLI::Validator(
-          [](std::string& value) -> std::string {
-            const std::optional<Alignment> a = ParseAlignment(value);
-            if (!a) return "expected start, se3, sim3 or none, got '" + value + "'";
-            value = std::to_string(static_cast<int>(*a));
-            return "";
-          },
-          "", "alignment"))
-      ->type_name("start|se3|sim3|none")
-      ->default_str(std::string(AlignmentName(alignment)));
-  b.Add("max-time-diff", &max_time_diff, "timestamp association tolerance [s]");
-  b.Add("segments", &segment_lengths, "KITTI segment lengths along the ground truth [m], comma-separated")
+  OptionsBinder::Scope scope(b, "EvalOptions");
+  b.AddEnum("align", &alignment, "alignment", kAlignmentNames,
+            "alignment before measuring: start (both relative to their first matched pose), se3 / sim3 (Umeyama "
+            "least squares over all matched positions, sim3 with scale), none");
+  b.Add("max-time-diff", &max_time_diff, "max_time_diff", "timestamp association tolerance [s]");
+  b.Add("segments", &segment_lengths, "segment_lengths",
+        "KITTI segment lengths along the ground truth [m], comma-separated")
       ->delimiter(',');
-  b.Add("segment-step", &segment_step_frames, "start a KITTI segment every this many matched poses");
-  b.Add("rpe-delta", &rpe_delta_frames, "RPE pose spacing [matched poses]");
+  b.Add("segment-step", &segment_step_frames, "segment_step_frames",
+        "start a KITTI segment every this many matched poses");
+  b.Add("rpe-delta", &rpe_delta_frames, "rpe_delta_frames", "RPE pose spacing [matched poses]");
 }
 
 void EvalOptions::Check() const {
-  if (ParseAlignment(AlignmentName(alignment)) != alignment) {
-    throw Error("--align", "", fmt::format("start, se3, sim3 or none, got value {}", static_cast<int>(alignment)));
+  constexpr const char* kOwner = "EvalOptions";
+  if (!HasEnumName(alignment, kAlignmentNames)) {
+    throw OptionError(
+        kOwner, "alignment",
+        fmt::format("one of {}, got value {}", EnumChoices(kAlignmentNames), static_cast<int>(alignment)));
   }
   if (!std::isfinite(max_time_diff) || max_time_diff < 0.0) {
-    throw Error("--max-time-diff", "", fmt::format("a finite number of seconds >= 0, got {}", max_time_diff));
+    throw OptionError(kOwner, "max_time_diff", fmt::format("a finite number of seconds >= 0, got {}", max_time_diff));
   }
-  if (segment_lengths.empty()) throw Error("--segments", "", "at least one segment length in metres");
+  if (segment_lengths.empty()) throw OptionError(kOwner, "segment_lengths", "at least one segment length in metres");
   for (size_t i = 0; i < segment_lengths.size(); ++i) {
     const double len = segment_lengths[i];
     if (!std::isfinite(len) || len <= 0.0) {
-      throw Error("--segments", "", fmt::format("positive segment lengths in metres, got {}", len));
+      throw OptionError(kOwner, "segment_lengths", fmt::format("positive segment lengths in metres, got {}", len));
     }
     for (size_t j = 0; j < i; ++j) {
       if (segment_lengths[j] == len) {
-        throw Error("--segments", "", fmt::format("distinct segment lengths, got {} twice", len));
+        throw OptionError(kOwner, "segment_lengths", fmt::format("distinct segment lengths, got {} twice", len));
       }
     }
   }
   if (segment_step_frames < 1) {
-    throw Error("--segment-step", "", fmt::format("a number of poses >= 1, got {}", segment_step_frames));
+    throw OptionError(kOwner, "segment_step_frames",
+                      fmt::format("a number of poses >= 1, got {}", segment_step_frames));
   }
   if (rpe_delta_frames < 1) {
-    throw Error("--rpe-delta", "", fmt::format("a number of poses >= 1, got {}", rpe_delta_frames));
+    throw OptionError(kOwner, "rpe_delta_frames", fmt::format("a number of poses >= 1, got {}", rpe_delta_frames));
   }
 }
 

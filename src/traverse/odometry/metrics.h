@@ -83,20 +83,19 @@ struct EvalOptions {
   // --segment-step and --rpe-delta. A bad --align value is a CLI11 parse
   // error; call Check() after parsing for the numeric ranges.
   void Bind(OptionsBinder& b);
-  // Throws Error("--option-name", "", expectation) for a value out of range.
+  // Throws OptionError("EvalOptions", field, expectation) for a value out of range.
   void Check() const;
 };
 
+// The alignments' names ("start", "se3", "sim3", "none"), for the CLI, JSON and logs.
+inline const EnumNames<EvalOptions::Alignment> kAlignmentNames = {{"start", EvalOptions::Alignment::kStart},
+                                                                  {"se3", EvalOptions::Alignment::kSe3},
+                                                                  {"sim3", EvalOptions::Alignment::kSim3},
+                                                                  {"none", EvalOptions::Alignment::kNone}};
 // "start", "se3", "sim3", "none".
-std::string_view AlignmentName(EvalOptions::Alignment alignment);
+std::string AlignmentName(EvalOptions::Alignment alignment);
 // Inverse of AlignmentName (case-insensitive); std::nullopt for anything else.
 std::optional<EvalOptions::Alignment> ParseAlignment(std::string_view name);
-
-// Records the alignment by name ("sim3") in JSON, e.g. in OptionsBinder::Settings().
-NLOHMANN_JSON_SERIALIZE_ENUM(EvalOptions::Alignment, {{EvalOptions::Alignment::kStart, "start"},
-                                                      {EvalOptions::Alignment::kSe3, "se3"},
-                                                      {EvalOptions::Alignment::kSim3, "sim3"},
-                                                      {EvalOptions::Alignment::kNone, "none"}})
 
 // A ground-truth pose and the estimated pose paired with it.
 struct IndexPair {

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <optional>
 #include <random>
 #include <string>
 #include <tuple>
@@ -762,9 +763,16 @@ TEST(EvalOptions, DefaultsAreTheKittiBenchmarkOnes) {
   EXPECT_NO_THROW(o.Check());
 }
 
-TEST(EvalOptions, CheckNamesTheOption) {
-  const auto message = [](const std::function<void(EvalOptions&)>& change) {
+TEST(EvalOptions, CheckNamesTheFieldAndTheFlagAtTheCommandLine) {
+  // The message without a binder (library use) and with one (the CLI).
+  const auto message = [](const std::function<void(EvalOptions&)>& change, bool bound) {
     EvalOptions o;
+    CLI::App app;
+    std::optional<OptionsBinder> binder;
+    if (bound) {
+      binder.emplace(&app);
+      o.Bind(*binder);
+    }
     change(o);
     try {
       o.Check();
@@ -773,21 +781,36 @@ TEST(EvalOptions, CheckNamesTheOption) {
     }
     return std::string("no error");
   };
-  EXPECT_EQ(message([](EvalOptions& o) { o.max_time_diff = -1; }),
-            "--max-time-diff: expected a finite number of seconds >= 0, got -1");
-  EXPECT_EQ(message([](EvalOptions& o) { o.max_time_diff = std::nan(""); }).rfind("--max-time-diff: expected", 0), 0u);
-  EXPECT_EQ(message([](EvalOptions& o) { o.segment_lengths = {}; }),
-            "--segments: expected at least one segment length in metres");
-  EXPECT_EQ(message([](EvalOptions& o) { o.segment_lengths = {10, 0}; }),
-            "--segments: expected positive segment lengths in metres, got 0");
-  EXPECT_EQ(message([](EvalOptions& o) { o.segment_lengths = {10, 20, 10}; }),
-            "--segments: expected distinct segment lengths, got 10 twice");
-  EXPECT_EQ(message([](EvalOptions& o) { o.segment_step_frames = 0; }),
-            "--segment-step: expected a number of poses >= 1, got 0");
-  EXPECT_EQ(message([](EvalOptions& o) { o.rpe_delta_frames = -2; }),
-            "--rpe-delta: expected a number of poses >= 1, got -2");
-  EXPECT_EQ(message([](EvalOptions& o) { o.alignment = static_cast<Alignment>(7); }),
-            "--align: expected start, se3, sim3 or none, got value 7");
+  struct Case {
+    std::function<void(EvalOptions&)> change;
+    std::string field, flag, expectation;
+  };
+  const std::vector<Case> cases = {
+      {[](EvalOptions& o) { o.max_time_diff = -1; }, "max_time_diff", "--max-time-diff",
+       "a finite number of seconds >= 0, got -1"},
+      {[](EvalOptions& o) { o.max_time_diff = std::nan(""); }, "max_time_diff", "--max-time-diff",
+       "a finite number of seconds >= 0, got nan"},
+      {[](EvalOptions& o) { o.segment_lengths = {}; }, "segment_lengths", "--segments",
+       "at least one segment length in metres"},
+      {[](EvalOptions& o) {
+         o.segment_lengths = {10, 0};
+       },
+       "segment_lengths", "--segments", "positive segment lengths in metres, got 0"},
+      {[](EvalOptions& o) {
+         o.segment_lengths = {10, 20, 10};
+       },
+       "segment_lengths", "--segments", "distinct segment lengths, got 10 twice"},
+      {[](EvalOptions& o) { o.segment_step_frames = 0; }, "segment_step_frames", "--segment-step",
+       "a number of poses >= 1, got 0"},
+      {[](EvalOptions& o) { o.rpe_delta_frames = -2; }, "rpe_delta_frames", "--rpe-delta",
+       "a number of poses >= 1, got -2"},
+      {[](EvalOptions& o) { o.alignment = static_cast<Alignment>(7); }, "alignment", "--align",
+       "one of start, se3, sim3, none, got value 7"},
+  };
+  for (const Case& c : cases) {
+    EXPECT_EQ(message(c.change, false), "EvalOptions: " + c.field + ": expected " + c.expectation);
+    EXPECT_EQ(message(c.change, true), c.flag + ": expected " + c.expectation);
+  }
   // Evaluate checks too.
   EvalOptions bad;
   bad.rpe_delta_frames = 0;

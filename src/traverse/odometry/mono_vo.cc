@@ -221,22 +221,23 @@ CameraPlane PlaneFromChessboard(const cv::Mat& image, const PinholeCamera& camer
 }
 
 void GroundPatchOptions::Bind(OptionsBinder& b) {
-  b.Add("patch-width", &width_m, "mono: surface model width across the line of sight [m]");
-  b.Add("patch-depth", &depth_m, "mono: surface model depth along the line of sight, on the ground [m]");
-  b.Add("patch-distance", &distance_m,
+  OptionsBinder::Scope scope(b, "GroundPatchOptions");
+  b.Add("patch-width", &width_m, "width_m", "mono: surface model width across the line of sight [m]");
+  b.Add("patch-depth", &depth_m, "depth_m", "mono: surface model depth along the line of sight, on the ground [m]");
+  b.Add("patch-distance", &distance_m, "distance_m",
         "mono: horizontal distance from the camera to the model's centre [m] (0: where the optical axis meets the "
         "ground)");
 }
 
 void GroundPatchOptions::Check() const {
   if (!(width_m > 0.0) || !std::isfinite(width_m)) {
-    throw Error("--patch-width", "", fmt::format("a positive width [m], got {}", width_m));
+    throw OptionError("GroundPatchOptions", "width_m", fmt::format("a positive width [m], got {}", width_m));
   }
   if (!(depth_m > 0.0) || !std::isfinite(depth_m)) {
-    throw Error("--patch-depth", "", fmt::format("a positive depth [m], got {}", depth_m));
+    throw OptionError("GroundPatchOptions", "depth_m", fmt::format("a positive depth [m], got {}", depth_m));
   }
   if (!(distance_m >= 0.0) || !std::isfinite(distance_m)) {
-    throw Error("--patch-distance", "", fmt::format("a distance >= 0 [m], got {}", distance_m));
+    throw OptionError("GroundPatchOptions", "distance_m", fmt::format("a distance >= 0 [m], got {}", distance_m));
   }
 }
 
@@ -255,8 +256,9 @@ GroundPatch MakeGroundPatch(const CameraPlane& plane, const PinholeCamera& camer
   } else {
     // Where the optical axis meets the plane; it must look down at it.
     if (!(n.z() > 0.05)) {
-      throw Error("--patch-distance", "",
-                  "a distance to the model for a camera whose optical axis does not meet the ground in front of it");
+      throw OptionError("GroundPatchOptions", "distance_m",
+                        "a distance to the model for a camera whose optical axis does not meet the ground in front of "
+                        "it");
     }
     centre = (plane.distance / n.z()) * axis;
   }
@@ -273,13 +275,13 @@ GroundPatch MakeGroundPatch(const CameraPlane& plane, const PinholeCamera& camer
     const std::string which = fmt::format("surface model vertex {} at ({:.2f}, {:.2f}, {:.2f}) m in the camera frame", i,
                                           v.x(), v.y(), v.z());
     if (!(v.z() > 1e-3)) {
-      throw Error("--patch-distance", "", which + " in front of the camera (the plane is behind it)");
+      throw OptionError("GroundPatchOptions", "distance_m", which + " in front of the camera (the plane is behind it)");
     }
     const Eigen::Vector2d px = camera.ProjectUnchecked(v);
     if (!camera.InImage(px, 1.0)) {
-      throw Error("--patch-width/--patch-depth/--patch-distance", "",
-                  which + fmt::format(" inside the {}x{} image, it projects to ({:.0f}, {:.0f})", camera.width(),
-                                      camera.height(), px.x(), px.y()));
+      throw OptionError("GroundPatchOptions", {"width_m", "depth_m", "distance_m"},
+                        which + fmt::format(" inside the {}x{} image, it projects to ({:.0f}, {:.0f})", camera.width(),
+                                            camera.height(), px.x(), px.y()));
     }
   }
   return patch;
@@ -289,68 +291,80 @@ GroundPatch MakeGroundPatch(const CameraPlane& plane, const PinholeCamera& camer
 // Options and step report.
 
 void MonoVoOptions::Bind(OptionsBinder& b) {
+  OptionsBinder::Scope scope(b, "MonoVoOptions");
   patch.Bind(b);
-  b.Add("min-gradient", &min_gradient, "mono: observation points have a gradient magnitude above this [DN/px]");
-  b.Add("max-points", &max_points, "mono: at most this many observation points at full resolution (0: all)");
-  b.Add("min-points", &min_points, "mono: a model with fewer observation points is unusable (textureless)");
-  b.Add("mono-blur", &blur_sigma_px,
+  b.Add("min-gradient", &min_gradient, "min_gradient",
+        "mono: observation points have a gradient magnitude above this [DN/px]");
+  b.Add("max-points", &max_points, "max_points",
+        "mono: at most this many observation points at full resolution (0: all)");
+  b.Add("min-points", &min_points, "min_points",
+        "mono: a model with fewer observation points is unusable (textureless)");
+  b.Add("mono-blur", &blur_sigma_px, "blur_sigma_px",
         "mono: Gaussian blur of every frame before the gradients and interpolation [px] (0: none)");
-  b.Add("mono-levels", &pyramid_levels, "mono: pyramid levels, coarse to fine (1: full resolution only)");
-  b.Add("mono-iterations", &max_iterations, "mono: Gauss-Newton iterations per level at most");
-  b.Add("mono-convergence", &convergence_px, "mono: converged when a step moves the model by less than this [px]");
-  b.Add("mono-huber", &huber_k, "mono: Huber threshold in robust sigmas (0: plain least squares)");
-  b.Add("mono-gain", &estimate_gain, "mono: estimate a global gain and offset (illumination change)");
-  b.Add("mono-search", &search_range,
+  b.Add("mono-levels", &pyramid_levels, "pyramid_levels",
+        "mono: pyramid levels, coarse to fine (1: full resolution only)");
+  b.Add("mono-iterations", &max_iterations, "max_iterations", "mono: Gauss-Newton iterations per level at most");
+  b.Add("mono-convergence", &convergence_px, "convergence_px",
+        "mono: converged when a step moves the model by less than this [px]");
+  b.Add("mono-huber", &huber_k, "huber_k", "mono: Huber threshold in robust sigmas (0: plain least squares)");
+  b.Add("mono-gain", &estimate_gain, "estimate_gain", "mono: estimate a global gain and offset (illumination change)");
+  b.Add("mono-search", &search_range, "search_range",
         "mono: without a prior, search the start along the direction of travel up to this fraction of the "
         "model's distance (0: off)");
-  b.Add("mono-search-yaw", &search_yaw_deg,
+  b.Add("mono-search-yaw", &search_yaw_deg, "search_yaw_deg",
         "mono: the start search also turns about the rover's up axis by up to this angle [deg] (0: translations "
         "only)");
-  b.Add("mono-retry", &retry_outliers,
+  b.Add("mono-retry", &retry_outliers, "retry_outliers",
         "mono: estimate a step again from the searched start when its residual is over 1.5x the recent steps'");
-  b.Add("mono-max-residual", &max_residual_dn, "mono: a step with a larger final residual RMS failed [DN]");
-  b.Add("mono-plane-tilt", &plane_tilt_sigma_deg,
+  b.Add("mono-max-residual", &max_residual_dn, "max_residual_dn",
+        "mono: a step with a larger final residual RMS failed [DN]");
+  b.Add("mono-plane-tilt", &plane_tilt_sigma_deg, "plane_tilt_sigma_deg",
         "mono: estimate the plane's bank and grade in every step, prior sigma about the seed plane [deg] (0: the "
         "plane is fixed)");
 }
 
 void MonoVoOptions::Check() const {
+  constexpr const char* kOwner = "MonoVoOptions";
   patch.Check();
-  if (!(min_gradient >= 0.0f)) throw Error("--min-gradient", "", fmt::format("a gradient >= 0, got {}", min_gradient));
-  if (max_points < 0) throw Error("--max-points", "", fmt::format("a count >= 0, got {}", max_points));
-  if (min_points < 10) throw Error("--min-points", "", fmt::format("at least 10 points, got {}", min_points));
+  if (!(min_gradient >= 0.0f))
+    throw OptionError(kOwner, "min_gradient", fmt::format("a gradient >= 0, got {}", min_gradient));
+  if (max_points < 0) throw OptionError(kOwner, "max_points", fmt::format("a count >= 0, got {}", max_points));
+  if (min_points < 10) throw OptionError(kOwner, "min_points", fmt::format("at least 10 points, got {}", min_points));
   if (max_points > 0 && max_points < min_points) {
-    throw Error("--max-points", "", fmt::format("0 or at least --min-points ({}), got {}", min_points, max_points));
+    throw OptionError(kOwner, "max_points",
+                      fmt::format("0 or at least min_points ({}), got {}", min_points, max_points));
   }
   if (!(blur_sigma_px >= 0.0 && blur_sigma_px <= 5.0)) {
-    throw Error("--mono-blur", "", fmt::format("a blur of 0 to 5 px, got {}", blur_sigma_px));
+    throw OptionError(kOwner, "blur_sigma_px", fmt::format("a blur of 0 to 5 px, got {}", blur_sigma_px));
   }
   if (pyramid_levels < 1 || pyramid_levels > 8) {
-    throw Error("--mono-levels", "", fmt::format("1 to 8 levels, got {}", pyramid_levels));
+    throw OptionError(kOwner, "pyramid_levels", fmt::format("1 to 8 levels, got {}", pyramid_levels));
   }
-  if (max_iterations < 1) throw Error("--mono-iterations", "", fmt::format("at least 1, got {}", max_iterations));
+  if (max_iterations < 1)
+    throw OptionError(kOwner, "max_iterations", fmt::format("at least 1, got {}", max_iterations));
   if (!(convergence_px > 0.0)) {
-    throw Error("--mono-convergence", "", fmt::format("a positive tolerance [px], got {}", convergence_px));
+    throw OptionError(kOwner, "convergence_px", fmt::format("a positive tolerance [px], got {}", convergence_px));
   }
-  if (!(huber_k >= 0.0)) throw Error("--mono-huber", "", fmt::format("a threshold >= 0, got {}", huber_k));
+  if (!(huber_k >= 0.0)) throw OptionError(kOwner, "huber_k", fmt::format("a threshold >= 0, got {}", huber_k));
   if (!(search_range >= 0.0 && search_range <= 1.0)) {
-    throw Error("--mono-search", "", fmt::format("a fraction of 0 to 1, got {}", search_range));
+    throw OptionError(kOwner, "search_range", fmt::format("a fraction of 0 to 1, got {}", search_range));
   }
   if (!(search_yaw_deg >= 0.0 && search_yaw_deg <= 30.0)) {
-    throw Error("--mono-search-yaw", "", fmt::format("an angle of 0 to 30 deg, got {}", search_yaw_deg));
+    throw OptionError(kOwner, "search_yaw_deg", fmt::format("an angle of 0 to 30 deg, got {}", search_yaw_deg));
   }
   if (!(max_residual_dn > 0.0)) {
-    throw Error("--mono-max-residual", "", fmt::format("a positive residual [DN], got {}", max_residual_dn));
+    throw OptionError(kOwner, "max_residual_dn", fmt::format("a positive residual [DN], got {}", max_residual_dn));
   }
   if (!(min_visible_fraction > 0.0 && min_visible_fraction <= 1.0)) {
-    throw Error("mono options", "min_visible_fraction", fmt::format("a fraction in (0, 1], got {}", min_visible_fraction));
+    throw OptionError(kOwner, "min_visible_fraction",
+                      fmt::format("a fraction in (0, 1], got {}", min_visible_fraction));
   }
   if (!(min_image_stddev >= 0.0)) {
-    throw Error("--min-image-stddev", "", fmt::format("a non-negative spread [DN], got {}", min_image_stddev));
+    throw OptionError(kOwner, "min_image_stddev", fmt::format("a non-negative spread [DN], got {}", min_image_stddev));
   }
   if (!(plane_tilt_sigma_deg == 0.0 || (plane_tilt_sigma_deg >= 0.01 && plane_tilt_sigma_deg <= 30.0))) {
-    throw Error("--mono-plane-tilt", "",
-                fmt::format("0 (off) or a prior sigma of 0.01 to 30 deg, got {}", plane_tilt_sigma_deg));
+    throw OptionError(kOwner, "plane_tilt_sigma_deg",
+                      fmt::format("0 (off) or a prior sigma of 0.01 to 30 deg, got {}", plane_tilt_sigma_deg));
   }
 }
 

@@ -108,7 +108,7 @@ struct GroundPatchOptions {
   // axis meets the plane (needs a camera looking down).
   double distance_m = 0.0;
   void Bind(OptionsBinder& binder);
-  void Check() const;
+  void Check() const;  // throws OptionError("GroundPatchOptions", field, ...)
 };
 
 // The surface model: a rectangle of two triangles (v0 v1 v2) and (v0 v2 v3)
@@ -118,7 +118,7 @@ struct GroundPatch {
   std::array<Eigen::Vector3d, 4> vertices;
 };
 
-// The rectangle on `plane` in front of `camera`. Throws Error("--patch-...")
+// The rectangle on `plane` in front of `camera`. Throws OptionError("GroundPatchOptions", ...)
 // when its centre or a vertex is behind the camera or outside the image.
 GroundPatch MakeGroundPatch(const CameraPlane& plane, const PinholeCamera& camera, const GroundPatchOptions& options);
 
@@ -168,7 +168,7 @@ struct MonoVoOptions {
   // not known to a degree.
   double plane_tilt_sigma_deg = 0.0;
   void Bind(OptionsBinder& binder);
-  void Check() const;  // throws Error naming the option
+  void Check() const;  // throws OptionError("MonoVoOptions", field, ...)
 };
 
 // What one call to Process() did.

@@ -2,15 +2,13 @@
 // and motions recovered on the simulator's flat ground rendered exactly at
 // known poses; the ground plane from a chessboard rendered on it.
 
-
 #include "traverse/odometry/mono_vo.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <random>
-
 #include <opencv2/imgproc.hpp>
+#include <random>
 
 #include "test_support.h"
 #include "traverse/geometry/se3.h"
@@ -18,6 +16,7 @@
 #include "traverse/sim/scenario.h"
 #include "traverse/sim/terrain.h"
 #include "traverse/util/error.h"
+#include "traverse/util/options.h"
 
 namespace traverse {
 namespace {
@@ -197,13 +196,23 @@ TEST(MonoPlane, BadCalibrationIsAClearError) {
                                    Eigen::AngleAxisd(40.0 * kDeg, Eigen::Vector3d::UnitX()).toRotationMatrix()),
                    Eigen::Vector3d(0.0, 0.0, 1.0));
   const CameraPlane plane_up = PlaneFromRover(up, 0.0);
-  EXPECT_NE(testing::ErrorMessage([&] { MakeGroundPatch(plane_up, rig.camera, GroundPatchOptions{}); }).find("--patch-distance"),
+  EXPECT_NE(testing::ErrorMessage([&] {
+              MakeGroundPatch(plane_up, rig.camera, GroundPatchOptions{});
+            }).find("GroundPatchOptions: distance_m: expected"),
             std::string::npos);
   GroundPatchOptions far;
   far.distance_m = 3.0;
   const std::string outside = testing::ErrorMessage([&] { MakeGroundPatch(plane_up, rig.camera, far); });
-  EXPECT_NE(outside.find("--patch-distance"), std::string::npos) << outside;
+  EXPECT_NE(outside.find("GroundPatchOptions: width_m/depth_m/distance_m: expected"), std::string::npos) << outside;
   EXPECT_NE(outside.find("inside the 640x480 image"), std::string::npos) << outside;
+  {  // At the command line the same errors name the flags.
+    CLI::App app;
+    OptionsBinder binder(&app);
+    GroundPatchOptions bound = far;
+    bound.Bind(binder);
+    const std::string flags = testing::ErrorMessage([&] { MakeGroundPatch(plane_up, rig.camera, bound); });
+    EXPECT_EQ(flags.rfind("--patch-width/--patch-depth/--patch-distance: expected", 0), 0u) << flags;
+  }
   // A model too large for the view.
   GroundPatchOptions huge;
   huge.width_m = 5.0;

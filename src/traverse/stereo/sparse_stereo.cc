@@ -1,10 +1,12 @@
 #include "traverse/stereo/sparse_stereo.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <vector>
 #include <opencv2/imgproc.hpp>
+#include <vector>
 
 #include "traverse/util/error.h"
 
@@ -331,26 +333,48 @@ double RefineSubpixel(const cv::Mat& right, const cv::Mat& templ, double x, doub
 }  // namespace
 
 void SparseStereoOptions::Bind(OptionsBinder& b) {
-  b.Add("stereo-window-radius", &window_radius, "half size of the stereo correlation window [px]");
-  b.Add("stereo-min-disparity", &min_disparity, "smallest disparity searched [px]");
-  b.Add("stereo-max-disparity", &max_disparity, "largest disparity searched [px]");
-  b.Add("stereo-vertical-search", &vertical_search, "rows searched above and below the epipolar line");
-  b.Add("stereo-min-correlation", &min_correlation, "minimum normalised cross-correlation of a stereo match");
-  b.Add("stereo-max-lr-difference", &max_left_right_difference, "left-right consistency tolerance [px]");
-  b.Add("stereo-slope", &estimate_slope,
+  OptionsBinder::Scope scope(b, "SparseStereoOptions");
+  b.Add("stereo-window-radius", &window_radius, "window_radius", "half size of the stereo correlation window [px]");
+  b.Add("stereo-min-disparity", &min_disparity, "min_disparity", "smallest disparity searched [px]");
+  b.Add("stereo-max-disparity", &max_disparity, "max_disparity", "largest disparity searched [px]");
+  b.Add("stereo-vertical-search", &vertical_search, "vertical_search",
+        "rows searched above and below the epipolar line");
+  b.Add("stereo-min-correlation", &min_correlation, "min_correlation",
+        "minimum normalised cross-correlation of a stereo match");
+  b.Add("stereo-max-lr-difference", &max_left_right_difference, "max_left_right_difference",
+        "left-right consistency tolerance [px]");
+  b.Add("stereo-slope", &estimate_slope, "estimate_slope",
         "estimate the disparity's change down the correlation window in the sub-pixel refinement (slanted ground)");
 }
 
 void SparseStereoOptions::Check() const {
-  if (window_radius < 2 || window_radius > 15) throw Error("--stereo-window-radius", "", "2..15 px");
-  if (!(min_disparity >= 0 && min_disparity < max_disparity && max_disparity <= 1000)) {
-    throw Error("--stereo-min-disparity", "", "0 <= min < max <= 1000 px");
+  constexpr const char* kOwner = "SparseStereoOptions";
+  if (window_radius < 2 || window_radius > 15) {
+    throw OptionError(kOwner, "window_radius", fmt::format("2..15 px, got {}", window_radius));
   }
-  if (vertical_search < 0 || vertical_search > 3) throw Error("--stereo-vertical-search", "", "0..3 rows");
-  if (!(min_correlation >= -1 && min_correlation <= 1)) throw Error("--stereo-min-correlation", "", "a value in [-1, 1]");
-  if (!(min_peak_margin >= 0 && min_peak_margin <= 1)) throw Error("stereo min_peak_margin", "", "a value in [0, 1]");
-  if (!(max_left_right_difference > 0)) throw Error("--stereo-max-lr-difference", "", "a positive tolerance in px");
-  if (!(min_window_stddev >= 0)) throw Error("stereo min_window_stddev", "", "a non-negative value");
+  if (!(min_disparity >= 0 && min_disparity < max_disparity)) {
+    throw OptionError(kOwner, {"min_disparity", "max_disparity"},
+                      fmt::format("0 <= min < max px, got {} and {}", min_disparity, max_disparity));
+  }
+  if (!(max_disparity <= 1000)) {
+    throw OptionError(kOwner, "max_disparity", fmt::format("at most 1000 px, got {}", max_disparity));
+  }
+  if (vertical_search < 0 || vertical_search > 3) {
+    throw OptionError(kOwner, "vertical_search", fmt::format("0..3 rows, got {}", vertical_search));
+  }
+  if (!(min_correlation >= -1 && min_correlation <= 1)) {
+    throw OptionError(kOwner, "min_correlation", fmt::format("a value in [-1, 1], got {}", min_correlation));
+  }
+  if (!(min_peak_margin >= 0 && min_peak_margin <= 1)) {
+    throw OptionError(kOwner, "min_peak_margin", fmt::format("a value in [0, 1], got {}", min_peak_margin));
+  }
+  if (!(max_left_right_difference > 0)) {
+    throw OptionError(kOwner, "max_left_right_difference",
+                      fmt::format("a positive tolerance in px, got {}", max_left_right_difference));
+  }
+  if (!(min_window_stddev >= 0)) {
+    throw OptionError(kOwner, "min_window_stddev", fmt::format("a non-negative value, got {}", min_window_stddev));
+  }
 }
 
 std::vector<StereoCorrespondence> MatchSparseStereo(const cv::Mat& left_in, const cv::Mat& right_in,

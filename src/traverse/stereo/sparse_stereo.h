@@ -55,7 +55,7 @@ struct SparseStereoOptions {
   bool estimate_slope = true;
 
   void Bind(OptionsBinder& b);
-  void Check() const;  // throws Error("--stereo-...", "", ...)
+  void Check() const;  // throws OptionError("SparseStereoOptions", field, ...)
 };
 
 struct StereoCorrespondence {

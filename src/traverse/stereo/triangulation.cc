@@ -20,21 +20,28 @@ bool RectifiedGeometry::IsValid() const {
 }
 
 void TriangulationOptions::Check() const {
+  constexpr const char* kOwner = "TriangulationOptions";
   if (!(std::isfinite(pixel_sigma_px) && pixel_sigma_px > 0.0)) {
-    throw Error("--pixel-sigma", "", fmt::format("a positive pixel noise in pixels, got {}", pixel_sigma_px));
+    throw OptionError(kOwner, "pixel_sigma_px",
+                      fmt::format("a positive pixel noise in pixels, got {}", pixel_sigma_px));
   }
   if (!(std::isfinite(min_disparity_px) && min_disparity_px > 0.0)) {
-    throw Error("--min-disparity", "", fmt::format("a positive disparity in pixels, got {}", min_disparity_px));
+    throw OptionError(kOwner, "min_disparity_px",
+                      fmt::format("a positive disparity in pixels, got {}", min_disparity_px));
   }
   if (!(max_row_difference_px > 0.0)) {  // +inf allowed: no epipolar test
-    throw Error("--max-row-difference", "", fmt::format("a positive row difference in pixels, got {}", max_row_difference_px));
+    throw OptionError(kOwner, "max_row_difference_px",
+                      fmt::format("a positive row difference in pixels, got {}", max_row_difference_px));
   }
 }
 
 void TriangulationOptions::Bind(OptionsBinder& binder) {
-  binder.Add("pixel-sigma", &pixel_sigma_px, "stereo: pixel noise standard deviation on every image coordinate [px]");
-  binder.Add("min-disparity", &min_disparity_px, "stereo: reject matches with a smaller disparity [px]");
-  binder.Add("max-row-difference", &max_row_difference_px,
+  OptionsBinder::Scope scope(binder, "TriangulationOptions");
+  binder.Add("pixel-sigma", &pixel_sigma_px, "pixel_sigma_px",
+             "stereo: pixel noise standard deviation on every image coordinate [px]");
+  binder.Add("min-disparity", &min_disparity_px, "min_disparity_px",
+             "stereo: reject matches with a smaller disparity [px]");
+  binder.Add("max-row-difference", &max_row_difference_px, "max_row_difference_px",
              "stereo: reject matches whose left and right rows differ by more [px]");
 }
 

@@ -94,7 +94,7 @@ struct TriangulationOptions {
   // Average v_L and v_R for the row (true) or use v_L alone (false).
   bool use_right_row = true;
 
-  // Throws Error naming the option.
+  // Throws OptionError("TriangulationOptions", field, ...).
   void Check() const;
   // --pixel-sigma, --min-disparity, --max-row-difference.
   void Bind(OptionsBinder& binder);

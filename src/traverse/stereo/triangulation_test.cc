@@ -3,10 +3,15 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
 #include <random>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "test_support.h"
 #include "traverse/util/error.h"
+#include "traverse/util/options.h"
 
 namespace traverse {
 namespace {
@@ -166,17 +171,29 @@ TEST(Triangulation, RejectsWithAReason) {
   EXPECT_TRUE(Triangulate(g, {300.0, 100.0, 290.0, std::nan("")}, options).ok());
 }
 
-TEST(Triangulation, OptionsCheckNamesTheOption) {
+TEST(Triangulation, OptionsCheckNamesTheFieldAndTheFlagAtTheCommandLine) {
   TriangulationOptions o;
   o.Check();
-  o.pixel_sigma_px = 0.0;
-  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("--pixel-sigma"), std::string::npos);
-  o = TriangulationOptions();
-  o.min_disparity_px = -1.0;
-  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("--min-disparity"), std::string::npos);
-  o = TriangulationOptions();
-  o.max_row_difference_px = std::nan("");
-  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("--max-row-difference"), std::string::npos);
+  const std::vector<std::pair<std::function<void(TriangulationOptions&)>, std::pair<std::string, std::string>>> cases =
+      {
+          {[](TriangulationOptions& t) { t.pixel_sigma_px = 0.0; }, {"pixel_sigma_px", "--pixel-sigma"}},
+          {[](TriangulationOptions& t) { t.min_disparity_px = -1.0; }, {"min_disparity_px", "--min-disparity"}},
+          {[](TriangulationOptions& t) { t.max_row_difference_px = std::nan(""); },
+           {"max_row_difference_px", "--max-row-difference"}},
+      };
+  for (const auto& [corrupt, names] : cases) {
+    TriangulationOptions bad;
+    corrupt(bad);
+    EXPECT_NE(testing::ErrorMessage([&] { bad.Check(); }).find("TriangulationOptions: " + names.first + ": expected"),
+              std::string::npos)
+        << names.first;
+    CLI::App app;
+    OptionsBinder binder(&app);
+    TriangulationOptions bound;
+    bound.Bind(binder);
+    corrupt(bound);
+    EXPECT_EQ(testing::ErrorMessage([&] { bound.Check(); }).rfind(names.second + ": expected", 0), 0u) << names.second;
+  }
   EXPECT_FALSE((RectifiedGeometry{400, 400, 0, 0, 0.0}).IsValid());
   EXPECT_TRUE(DevonLikeGeometry().IsValid());
 }
