@@ -7,6 +7,8 @@ set -euo pipefail
 PACKAGES=(
   # toolchain
   build-essential cmake ninja-build pkg-config clang libclang-rt-14-dev
+  # lint (ctest label "lint"): scripts/check_layers.py, clang-tidy
+  python3 clang-tidy
   # libraries
   libeigen3-dev libopencv-dev libceres-dev libgdal-dev gdal-bin libproj-dev proj-bin
   libspdlog-dev libfmt-dev libcli11-dev nlohmann-json3-dev libcpp-httplib-dev
