@@ -6,9 +6,12 @@ traverse_module(features
     opencv_features.cc
     surf.cc
   DEPS
-    traverse_io traverse_image opencv_features2d opencv_video
+    traverse_util traverse_image
+    Eigen3::Eigen fmt::fmt opencv_core opencv_features2d opencv_video
   TESTS
     features_test.cc
     lk_tracker_test.cc
     surf_test.cc
+  TEST_DEPS
+    opencv_imgcodecs opencv_imgproc
 )
