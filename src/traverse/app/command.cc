@@ -44,8 +44,10 @@ void OpenWorkspace(const std::filesystem::path& dir, int argc, char** argv) {
 }
 
 void AddCommonOptions(CLI::App& cli, std::string* log_level) {
+  // Checked by the parser, so a bad level is one line naming --log-level.
   cli.add_option("--log-level", *log_level, "trace, debug, info, warn, error or off")
       ->capture_default_str()
+      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "off"}))
       ->group("Common");
 }
 
