@@ -9,7 +9,7 @@ endfunction()
 
 traverse_bench(bench_camera DEPS traverse_camera)
 traverse_bench(bench_metrics DEPS traverse_odometry)
-traverse_bench(bench_features DEPS traverse_features)
+traverse_bench(bench_features DEPS traverse_features opencv_imgcodecs opencv_imgproc)
 traverse_bench(bench_motion DEPS traverse_odometry)
 traverse_bench(bench_render DEPS traverse_sim)
 traverse_bench(bench_vo DEPS traverse_odometry traverse_sim)
