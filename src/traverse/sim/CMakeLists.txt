@@ -1,5 +1,6 @@
 traverse_module(sim
   SRCS
+    baked_surface.cc
     gpr_sim.cc
     motion.cc
     noise.cc
@@ -15,6 +16,7 @@ traverse_module(sim
     traverse_util traverse_geometry traverse_camera traverse_io
     Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json opencv_core opencv_imgproc opencv_imgcodecs
   TESTS
+    baked_surface_test.cc
     gpr_sim_test.cc
     motion_test.cc
     orbital_test.cc

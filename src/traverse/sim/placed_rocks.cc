@@ -142,6 +142,47 @@ bool SurfaceWithPlacedRocks::Occluded(const Eigen::Vector3d& origin, const Eigen
   return IntersectRocks(origin, dir, max_range).has_value() || base_.Occluded(origin, dir, max_range);
 }
 
+double SurfaceWithPlacedRocks::HeightBound(double x0, double y0, double x1, double y1) const {
+  double z = base_.HeightBound(x0, y0, x1, y1);
+  for (size_t i = 0; i < rocks_.size(); ++i) {
+    const PlacedRock& r = rocks_[i];
+    const double reach = std::max(r.semi_axis_a_m, r.semi_axis_b_m);
+    if (r.center.x() + reach < x0 || r.center.x() - reach > x1 || r.center.y() + reach < y0 ||
+        r.center.y() - reach > y1) {
+      continue;
+    }
+    z = std::max(z, center_z_[i] + r.height_m);
+  }
+  return z;
+}
+
+void SurfaceWithPlacedRocks::SampleGrid(double x0, double y0, double spacing, int n, float* z, float* gx, float* gy,
+                                        float* albedo) const {
+  base_.SampleGrid(x0, y0, spacing, n, z, gx, gy, albedo);
+  for (const PlacedRock& r : rocks_) {
+    const double reach = std::max(r.semi_axis_a_m, r.semi_axis_b_m);
+    const int i0 = std::max(0, static_cast<int>(std::floor((r.center.x() - reach - x0) / spacing)));
+    const int i1 = std::min(n - 1, static_cast<int>(std::ceil((r.center.x() + reach - x0) / spacing)));
+    const int j0 = std::max(0, static_cast<int>(std::floor((r.center.y() - reach - y0) / spacing)));
+    const int j1 = std::min(n - 1, static_cast<int>(std::ceil((r.center.y() + reach - y0) / spacing)));
+    for (int j = j0; j <= j1; ++j) {
+      for (int i = i0; i <= i1; ++i) {
+        const double x = x0 + i * spacing, y = y0 + j * spacing;
+        double top = 0.0;
+        if (RockAt(x, y, &top) < 0) continue;
+        const size_t k = static_cast<size_t>(j) * n + i;
+        double h = 0.0;
+        Eigen::Vector2d g;
+        HeightAndGradientAt(x, y, &h, &g);
+        z[k] = static_cast<float>(h);
+        gx[k] = static_cast<float>(g.x());
+        gy[k] = static_cast<float>(g.y());
+        albedo[k] = static_cast<float>(FilteredAlbedo(x, y, spacing));
+      }
+    }
+  }
+}
+
 std::vector<Rock> SurfaceWithPlacedRocks::Rocks() const {
   std::vector<Rock> out = base_.Rocks();
   for (size_t i = 0; i < rocks_.size(); ++i) {

@@ -38,6 +38,11 @@ class SurfaceWithPlacedRocks : public Surface {
   bool Occluded(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double max_range) const override;
   std::vector<TroughSegment> Troughs() const override { return base_.Troughs(); }
   std::vector<Rock> Rocks() const override;
+  Bounds2d Domain() const override { return base_.Domain(); }
+  double HeightBound(double x0, double y0, double x1, double y1) const override;
+  // The base's grid, with the samples under a placed rock's footprint taken from this surface.
+  void SampleGrid(double x0, double y0, double spacing, int n, float* z, float* gx, float* gy,
+                  float* albedo) const override;
 
   const std::vector<PlacedRock>& placed_rocks() const { return rocks_; }
   // Site-frame centre of the ellipsoid of rock i (its base is below it).

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <vector>
 
 #include <fmt/format.h>
@@ -36,11 +37,53 @@ struct Sample {
   bool shadow = false;
 };
 
+// The geometry a Renderer casts against: the surface itself (exact), or its
+// baked pyramid (baked_surface.h).
+struct ExactGeometry {
+  const Surface& surface;
+  struct Hit {
+    double t;
+    Eigen::Vector3d point, normal;
+    double albedo;
+    int level;
+  };
+  std::optional<Hit> Intersect(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double max_range,
+                               double pixel_angle, double footprint_scale) const {
+    const std::optional<double> t = surface.IntersectRay(origin, dir, max_range);
+    if (!t) return std::nullopt;
+    Hit h{*t, origin + *t * dir, Eigen::Vector3d::Zero(), 0.0, 0};
+    h.normal = surface.Normal(h.point.x(), h.point.y());
+    const double cos_view = std::max(std::abs(h.normal.dot(dir)), 0.05);
+    const double footprint = footprint_scale * *t * pixel_angle / std::sqrt(cos_view);
+    h.albedo = surface.FilteredAlbedo(h.point.x(), h.point.y(), footprint);
+    return h;
+  }
+  bool Occluded(const Hit& hit, const Eigen::Vector3d& sun, double max_range) const {
+    return surface.Occluded(hit.point + kShadowOffset * hit.normal, sun, max_range);
+  }
+};
+
+struct BakedGeometry {
+  const BakedSurface& baked;
+  using Hit = BakedSurface::Hit;
+  std::optional<Hit> Intersect(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double max_range,
+                               double pixel_angle, double /*footprint_scale*/) const {
+    // Sub-samples see the same levels as their pixel's centre.
+    return baked.Intersect(origin, dir, max_range, pixel_angle);
+  }
+  bool Occluded(const Hit& hit, const Eigen::Vector3d& sun, double max_range) const {
+    // Start a small fraction of a texel above the level's surface.
+    const double lift = kShadowOffset + 0.02 * baked.Spacing(hit.level);
+    return baked.Occluded(hit.point + lift * Eigen::Vector3d::UnitZ(), sun, max_range, hit.level);
+  }
+};
+
+template <class Geometry>
 class Renderer {
  public:
-  Renderer(const Surface& surface, const PinholeCamera& camera, const Rigid3d& site_from_camera, const Lighting& lighting,
-           const RenderOptions& options)
-      : surface_(surface),
+  Renderer(const Geometry& geometry, const PinholeCamera& camera, const Rigid3d& site_from_camera,
+           const Lighting& lighting, const RenderOptions& options)
+      : geometry_(geometry),
         camera_(camera),
         rotation_(site_from_camera.RotationMatrix()),
         origin_(site_from_camera.translation),
@@ -75,38 +118,33 @@ class Renderer {
     Sample s;
     const Eigen::Vector3d ray_cam = Eigen::Vector3d(xn.x(), xn.y(), 1.0).normalized();
     const Eigen::Vector3d dir = rotation_ * ray_cam;
-    const std::optional<double> t = surface_.IntersectRay(origin_, dir, options_.max_range_m);
-    if (!t) {
+    const auto hit = geometry_.Intersect(origin_, dir, options_.max_range_m, pixel_angle_, footprint_scale);
+    if (!hit) {
       s.radiance = static_cast<float>(SkyRadiance(lighting_, dir, options_.seed));
       return s;
     }
     s.sky = false;
-    s.depth = static_cast<float>(*t * ray_cam.z());
-    const Eigen::Vector3d p = origin_ + *t * dir;
-    const Eigen::Vector3d n = surface_.Normal(p.x(), p.y());
-    const double cos_view = std::max(std::abs(n.dot(dir)), 0.05);
-    const double footprint = footprint_scale * *t * pixel_angle_ / std::sqrt(cos_view);
-    const double albedo = surface_.FilteredAlbedo(p.x(), p.y(), footprint);
+    s.depth = static_cast<float>(hit->t * ray_cam.z());
+    const Eigen::Vector3d& n = hit->normal;
     const Eigen::Vector3d& l = lighting_.sun_direction;
     const double ndotl = n.dot(l);
     double direct = 0.0;
     if (ndotl > 0.0 && lighting_.sun_irradiance > 0.0) {
-      const bool shadowed =
-          options_.shadows && surface_.Occluded(p + kShadowOffset * n, l, options_.max_range_m);
+      const bool shadowed = options_.shadows && geometry_.Occluded(*hit, l, options_.max_range_m);
       s.shadow = shadowed;
       if (!shadowed) direct = lighting_.sun_irradiance * ndotl;
     } else {
       s.shadow = true;
     }
     const double sky = lighting_.sky_irradiance * 0.5 * (1.0 + n.z());
-    s.radiance = static_cast<float>(albedo * (direct + sky));
+    s.radiance = static_cast<float>(hit->albedo * (direct + sky));
     return s;
   }
 
   const PinholeCamera& camera() const { return camera_; }
 
  private:
-  const Surface& surface_;
+  const Geometry& geometry_;
   const PinholeCamera& camera_;
   Eigen::Matrix3d rotation_;
   Eigen::Vector3d origin_;
@@ -170,13 +208,16 @@ double SkyRadiance(const Lighting& lighting, const Eigen::Vector3d& dir, uint64_
   return l;
 }
 
-RenderedImage Render(const Surface& surface, const PinholeCamera& camera, const Rigid3d& site_from_camera,
-                     const Lighting& lighting, const RenderOptions& options) {
+namespace {
+
+template <class Geometry>
+RenderedImage RenderWith(const Geometry& geometry, const PinholeCamera& camera, const Rigid3d& site_from_camera,
+                         const Lighting& lighting, const RenderOptions& options) {
   lighting.Check();
   options.Check();
   const int width = camera.width();
   const int height = camera.height();
-  const Renderer renderer(surface, camera, site_from_camera, lighting, options);
+  const Renderer<Geometry> renderer(geometry, camera, site_from_camera, lighting, options);
 
   // Pass 1: centre rays.
   std::vector<Sample> centre(static_cast<size_t>(width) * height);
@@ -274,6 +315,18 @@ RenderedImage Render(const Surface& surface, const PinholeCamera& camera, const 
     }
   });
   return result;
+}
+
+}  // namespace
+
+RenderedImage Render(const Surface& surface, const PinholeCamera& camera, const Rigid3d& site_from_camera,
+                     const Lighting& lighting, const RenderOptions& options) {
+  return RenderWith(ExactGeometry{surface}, camera, site_from_camera, lighting, options);
+}
+
+RenderedImage Render(const BakedSurface& surface, const PinholeCamera& camera, const Rigid3d& site_from_camera,
+                     const Lighting& lighting, const RenderOptions& options) {
+  return RenderWith(BakedGeometry{surface}, camera, site_from_camera, lighting, options);
 }
 
 }  // namespace traverse::sim

@@ -46,6 +46,7 @@
 
 #include "traverse/camera/pinhole.h"
 #include "traverse/geometry/rigid3.h"
+#include "traverse/sim/baked_surface.h"
 #include "traverse/sim/surface.h"
 
 namespace traverse::sim {
@@ -72,6 +73,11 @@ enum class ExposureMode {
   kFixed,  // DN = exposure_dn · L (before gain, offset, noise)
   kAuto,   // exposure chosen so the mean DN (before gain, offset, noise) is auto_target_mean_dn
 };
+
+// What the simulator renders against: the baked height-field pyramid of the
+// surface (fast; baked_surface.h) or the surface itself, ray cast exactly
+// (the reference).
+enum class RenderGeometry { kBaked, kExact };
 
 struct RenderOptions {
   // Threads over image rows; <= 0 uses the hardware concurrency.
@@ -114,6 +120,11 @@ struct RenderedImage {
 
 // Throws traverse::Error on bad lighting or options.
 RenderedImage Render(const Surface& surface, const PinholeCamera& camera, const Rigid3d& site_from_camera,
+                     const Lighting& lighting, const RenderOptions& options);
+// The same image model on the baked pyramid of a surface (baked_surface.h):
+// geometry, normals and albedo from the level of detail of each ray, depth
+// exact to that level's surface. Share one BakedSurface over a traverse.
+RenderedImage Render(const BakedSurface& surface, const PinholeCamera& camera, const Rigid3d& site_from_camera,
                      const Lighting& lighting, const RenderOptions& options);
 
 // Sky radiance seen along the unit site-frame direction `dir` (also used for

@@ -77,6 +77,18 @@ bool SameMat(const cv::Mat& a, const cv::Mat& b) {
   return std::memcmp(a.data, b.data, bytes) == 0;
 }
 
+// Renders with the exact caster or through a fresh baked pyramid.
+RenderedImage Draw(RenderGeometry geometry, const Surface& surface, const PinholeCamera& cam, const Rigid3d& pose,
+                   const Lighting& light, const RenderOptions& o) {
+  if (geometry == RenderGeometry::kExact) return Render(surface, cam, pose, light, o);
+  const BakedSurface baked(surface);
+  return Render(baked, cam, pose, light, o);
+}
+
+class RenderBoth : public ::testing::TestWithParam<RenderGeometry> {};
+INSTANTIATE_TEST_SUITE_P(Geometry, RenderBoth, ::testing::Values(RenderGeometry::kBaked, RenderGeometry::kExact),
+                         [](const auto& info) { return info.param == RenderGeometry::kBaked ? "Baked" : "Exact"; });
+
 TEST(Render, OptionsAndLightingChecked) {
   RenderOptions o;
   o.samples_per_pixel = 3;
@@ -96,23 +108,24 @@ TEST(Render, OptionsAndLightingChecked) {
   EXPECT_GT(Lighting::SunDirection(0.3, 0.4).z(), 0.0);
 }
 
-TEST(Render, DeterministicAcrossThreadCountsAndSeeded) {
+TEST_P(RenderBoth, DeterministicAcrossThreadCountsAndSeeded) {
+  const RenderGeometry g = GetParam();
   const Terrain terrain(PolygonOptions());
   const PinholeCamera cam(110.0, 110.0, 79.5, 59.5, 160, 120, {.k1 = -0.2, .k2 = 0.05});
   const Rigid3d pose = CameraPose(terrain, 3.0, 1.0, 0.2, 1.0, 20.0 * std::numbers::pi / 180);
   RenderOptions o;
   o.seed = 4;
   o.frame = 9;
-  const RenderedImage a = Render(terrain, cam, pose, Lighting{}, o);
-  const RenderedImage b = Render(terrain, cam, pose, Lighting{}, o);
+  const RenderedImage a = Draw(g, terrain, cam, pose, Lighting{}, o);
+  const RenderedImage b = Draw(g, terrain, cam, pose, Lighting{}, o);
   o.num_threads = 3;
-  const RenderedImage c = Render(terrain, cam, pose, Lighting{}, o);
+  const RenderedImage c = Draw(g, terrain, cam, pose, Lighting{}, o);
   EXPECT_TRUE(SameMat(a.image, b.image));
   EXPECT_TRUE(SameMat(a.image, c.image));
   EXPECT_TRUE(SameMat(a.depth, c.depth));
   // Another frame: other noise, same geometry.
   o.frame = 10;
-  const RenderedImage d = Render(terrain, cam, pose, Lighting{}, o);
+  const RenderedImage d = Draw(g, terrain, cam, pose, Lighting{}, o);
   EXPECT_FALSE(SameMat(a.image, d.image));
   EXPECT_TRUE(SameMat(a.depth, d.depth));
   // Another terrain seed: another scene.
@@ -120,7 +133,7 @@ TEST(Render, DeterministicAcrossThreadCountsAndSeeded) {
   other.seed = 99;
   const Terrain terrain2(other);
   const RenderedImage e =
-      Render(terrain2, cam, CameraPose(terrain2, 3.0, 1.0, 0.2, 1.0, 20.0 * std::numbers::pi / 180), Lighting{}, o);
+      Draw(g, terrain2, cam, CameraPose(terrain2, 3.0, 1.0, 0.2, 1.0, 20.0 * std::numbers::pi / 180), Lighting{}, o);
   EXPECT_FALSE(SameMat(a.image, e.image));
   ASSERT_EQ(a.image.type(), CV_8UC1);
   ASSERT_EQ(a.depth.type(), CV_32FC1);
@@ -211,6 +224,79 @@ TEST(Render, StereoPairDepthIsExactGeometry) {
   (void)occluded;
 }
 
+// The baked renderer's depth, for every camera kind the simulator has: each
+// pixel's back-projected depth is where that pixel's ray meets the pyramid
+// (the surface it was shaded on), and lies on the terrain to a fraction of
+// the pixel's footprint; a second view of the point agrees to a small
+// fraction of a pixel.
+TEST(Render, BakedDepthLiesOnTheShadedSurfaceForEveryCameraKind) {
+  TerrainOptions to = PolygonOptions();
+  const Terrain terrain(to);
+  const BakedSurface baked(terrain);
+  struct Kind {
+    const char* name;
+    PinholeCamera camera;
+    double height, pitch_deg, yaw;
+  };
+  const Kind kinds[] = {
+      {"stereo", DevonCamera(), 1.0, 20.0, 0.1},
+      {"side", PinholeCamera(500.0, 500.0, 319.5, 239.5, 640, 480), 0.77, 37.0, std::numbers::pi / 2},
+      {"mast", PinholeCamera(800.0, 800.0, 511.5, 383.5, 1024, 768, {.k1 = -0.05}), 1.9, 30.0, -0.3},
+      {"narrow", PinholeCamera(2600.0, 2600.0, 319.5, 239.5, 640, 480), 1.9, 10.0, 0.0},
+  };
+  RenderOptions o;
+  o.samples_per_pixel = 1;
+  o.shadows = false;
+  o.num_threads = 2;
+  for (const Kind& k : kinds) {
+    const Rigid3d pose = CameraPose(terrain, 12.0, -2.0, k.yaw, k.height, k.pitch_deg * std::numbers::pi / 180);
+    const Rigid3d other = CameraPose(terrain, 12.0, -2.0, k.yaw, k.height, k.pitch_deg * std::numbers::pi / 180, 0.24);
+    const RenderedImage a = Render(baked, k.camera, pose, Lighting{}, o);
+    const RenderedImage b = Render(baked, k.camera, other, Lighting{}, o);
+    const double pixel_angle = 1.0 / std::sqrt(k.camera.fx() * k.camera.fy());
+    std::vector<double> footprint_errors, pixel_errors;
+    int ground = 0;
+    double worst_ray = 0.0;
+    const int step = k.camera.width() / 80;
+    for (int v = 0; v < k.camera.height(); v += step) {
+      for (int u = 0; u < k.camera.width(); u += step) {
+        const float depth = a.depth.at<float>(v, u);
+        if (std::isnan(depth)) continue;
+        ++ground;
+        const Eigen::Vector3d x = BackProject(k.camera, pose, u, v, depth);
+        const Eigen::Vector3d ray = (x - pose.translation).normalized();
+        const auto hit = baked.Intersect(pose.translation, ray, o.max_range_m, pixel_angle);
+        ASSERT_TRUE(hit) << k.name;
+        worst_ray = std::max(worst_ray, (hit->point - x).norm() / hit->t);
+        footprint_errors.push_back(std::abs(x.z() - terrain.Height(x.x(), x.y())) / (hit->t * pixel_angle));
+        // The other view's depth at the point's projection, away from discontinuities.
+        const std::optional<Eigen::Vector2d> px = k.camera.Project(other.Inverse() * x);
+        if (!px || !k.camera.InImage(*px, 2.0)) continue;
+        const int u0 = static_cast<int>(std::lround(px->x())), v0 = static_cast<int>(std::lround(px->y()));
+        const float d2 = b.depth.at<float>(v0, u0);
+        if (std::isnan(d2)) continue;
+        const Eigen::Vector3d y = BackProject(k.camera, other, u0, v0, d2);
+        const std::optional<Eigen::Vector2d> back = k.camera.Project(pose.Inverse() * y);
+        if (back) pixel_errors.push_back((*back - Eigen::Vector2d(u, v)).norm());
+      }
+    }
+    ASSERT_GT(ground, 1000) << k.name;
+    ASSERT_GT(pixel_errors.size(), ground / 2) << k.name;
+    std::sort(footprint_errors.begin(), footprint_errors.end());
+    std::sort(pixel_errors.begin(), pixel_errors.end());
+    std::printf("%s: %d ground pixels; |z - terrain| / footprint median %.3g, 95%% %.3g; re-projection via the "
+                "other view median %.3g px, 90%% %.3g px\n",
+                k.name, ground, footprint_errors[footprint_errors.size() / 2],
+                footprint_errors[footprint_errors.size() * 95 / 100], pixel_errors[pixel_errors.size() / 2],
+                pixel_errors[pixel_errors.size() * 9 / 10]);
+    EXPECT_LT(worst_ray, 2e-7) << k.name;  // float depth
+    EXPECT_LT(footprint_errors[footprint_errors.size() / 2], 0.02) << k.name;
+    EXPECT_LT(footprint_errors[footprint_errors.size() * 95 / 100], 0.3) << k.name;
+    // Nearest-pixel round trip: within about half a pixel, as for exact geometry.
+    EXPECT_LT(pixel_errors[pixel_errors.size() / 2], 0.45) << k.name;
+  }
+}
+
 // A plane with one uniform albedo.
 class UniformPlane : public PlaneSurface {
  public:
@@ -233,7 +319,8 @@ RenderOptions ExactOptions() {
   return o;
 }
 
-TEST(Render, LambertianPlaneIntensity) {
+TEST_P(RenderBoth, LambertianPlaneIntensity) {
+  const RenderGeometry g = GetParam();
   const PinholeCamera cam(60.0, 60.0, 31.5, 23.5, 64, 48);
   for (const auto& [gx, gy] : {std::pair{0.0, 0.0}, std::pair{0.2, -0.1}}) {
     const UniformPlane plane(0.4, 0.0, gx, gy);
@@ -241,7 +328,7 @@ TEST(Render, LambertianPlaneIntensity) {
     Lighting light;
     light.sun_direction = Lighting::SunDirection(0.7, 40.0 * std::numbers::pi / 180);
     const RenderOptions o = ExactOptions();
-    const RenderedImage img = Render(plane, cam, pose, light, o);
+    const RenderedImage img = Draw(g, plane, cam, pose, light, o);
     const Eigen::Vector3d n = Eigen::Vector3d(-gx, -gy, 1.0).normalized();
     const double expected = o.exposure_dn * 0.4 *
                             (light.sun_irradiance * n.dot(light.sun_direction) + light.sky_irradiance * 0.5 * (1 + n.z()));
@@ -267,7 +354,8 @@ class PlaneWithMound : public Surface {
   double Albedo(double, double) const override { return 0.5; }
 };
 
-TEST(Render, CastShadowDarkensByTheDirectFraction) {
+TEST_P(RenderBoth, CastShadowDarkensByTheDirectFraction) {
+  const RenderGeometry g = GetParam();
   const PlaneWithMound surface;
   const PinholeCamera cam(120.0, 120.0, 47.5, 47.5, 96, 96);
   // Looking straight down from 3 m.
@@ -276,7 +364,7 @@ TEST(Render, CastShadowDarkensByTheDirectFraction) {
   light.sun_direction = Lighting::SunDirection(0.0, 35.0 * std::numbers::pi / 180);  // sun toward +x
   RenderOptions o = ExactOptions();
   o.samples_per_pixel = 1;
-  const RenderedImage img = Render(surface, cam, pose, light, o);
+  const RenderedImage img = Draw(g, surface, cam, pose, light, o);
   // Expected DN at the pixel nearest to (x, y), from the surface point that
   // pixel sees (its GT depth) and the normal there.
   struct Pixel {
@@ -301,7 +389,7 @@ TEST(Render, CastShadowDarkensByTheDirectFraction) {
               light.sky_irradiance / (std::sin(35.0 * std::numbers::pi / 180) + light.sky_irradiance), 0.02);
   // Without shadows the same point is lit.
   o.shadows = false;
-  const RenderedImage unshadowed = Render(surface, cam, pose, light, o);
+  const RenderedImage unshadowed = Draw(g, surface, cam, pose, light, o);
   const Pixel again = at(unshadowed, -0.5, 0.0);
   EXPECT_NEAR(again.dn, again.lit, 0.5 + 1e-6);
 }
@@ -333,7 +421,8 @@ TEST(Render, SensorNoiseGainAndAutoExposure) {
   EXPECT_DOUBLE_EQ(dimmer.exposure_dn, base.exposure_dn);
 }
 
-TEST(Render, PolygonTerrainLooksLikeDevonIsland) {
+TEST_P(RenderBoth, PolygonTerrainLooksLikeDevonIsland) {
+  const RenderGeometry g = GetParam();
   // Reference (../shared/data/README.md, Devon Island, 640×480): ORB 4961,
   // FAST20 10101 keypoints, 51.8 % pixels with |g| > 12. Within a factor of two.
   TerrainOptions to = PolygonOptions();
@@ -344,7 +433,7 @@ TEST(Render, PolygonTerrainLooksLikeDevonIsland) {
   RenderOptions o;
   o.num_threads = 2;
   const RenderedImage img =
-      Render(terrain, cam, CameraPose(terrain, 40.0, 3.0, -0.2, 1.0, 20.0 * std::numbers::pi / 180), Lighting{}, o);
+      Draw(g, terrain, cam, CameraPose(terrain, 40.0, 3.0, -0.2, 1.0, 20.0 * std::numbers::pi / 180), Lighting{}, o);
   const double g12 = FractionAboveGradient(img.image, 12.0);
   EXPECT_GT(g12, 0.518 / 2);
   EXPECT_LT(g12, std::min(1.0, 0.518 * 2));
@@ -364,7 +453,8 @@ TEST(Render, PolygonTerrainLooksLikeDevonIsland) {
   EXPECT_LT(mean, 140.0);
 }
 
-TEST(Render, FlatGroundSideCameraHasDenseTexture) {
+TEST_P(RenderBoth, FlatGroundSideCameraHasDenseTexture) {
+  const RenderGeometry g = GetParam();
   // Monocular side camera: 0.77 m above flat pavement, 37° down. Direct VO
   // needs ~16 000 pixels with |g| > 12 in a 640×480 image.
   TerrainOptions to;
@@ -375,7 +465,7 @@ TEST(Render, FlatGroundSideCameraHasDenseTexture) {
   const PinholeCamera cam(500.0, 500.0, 319.5, 239.5, 640, 480);
   RenderOptions o;
   o.num_threads = 2;
-  const RenderedImage img = Render(
+  const RenderedImage img = Draw(g, 
       flat, cam, CameraPose(flat, 5.0, 0.0, std::numbers::pi / 2, 0.77, 37.0 * std::numbers::pi / 180), Lighting{}, o);
   const double g12 = FractionAboveGradient(img.image, 12.0);
   EXPECT_GT(g12 * 636 * 476, 16000.0);

@@ -133,7 +133,7 @@ nlohmann::json SimulationSummary::ToJson() const {
           {"distance_m", distance_m},   {"duration_s", duration_s},
           {"imu_samples", imu_samples}, {"wheel_samples", wheel_samples},
           {"gpr_traces", gpr_traces},   {"orbital", orbital},
-          {"render_ms_per_image", render_ms_per_image}, {"seconds", seconds}};
+          {"render_ms_per_image", render_ms_per_image}, {"renderer", renderer}, {"seconds", seconds}};
 }
 
 SimulatedWorld::~SimulatedWorld() = default;
@@ -197,6 +197,13 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
 
   // Exposure fixed for the whole scenario from the first frame's view, as a
   // rover locks exposure for a traverse; illumination changes then show.
+  if (options.bake_cache_mb < 64) throw Error("SimulateOptions", "bake_cache_mb", "at least 64 MB");
+  std::unique_ptr<BakedSurface> baked;
+  if (options.geometry == RenderGeometry::kBaked) baked = std::make_unique<BakedSurface>(world.surface());
+  const auto render = [&](const PinholeCamera& camera, const Rigid3d& site_from_camera, const RenderOptions& ro) {
+    return baked ? Render(*baked, camera, site_from_camera, s.lighting, ro)
+                 : Render(world.surface(), camera, site_from_camera, s.lighting, ro);
+  };
   double exposure_dn = 0.0;
   {
     RenderOptions probe = s.render;
@@ -206,7 +213,7 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
     const CameraSpec& first = s.cameras.front();
     const Rigid3d site_from_camera =
         world.SiteFromCamera(first, geo.site_from_rover[0].pose, geo.mast_azimuth_rad[0], geo.mast_elevation_rad[0]);
-    exposure_dn = Render(world.surface(), first.intrinsics, site_from_camera, s.lighting, probe).exposure_dn;
+    exposure_dn = render(first.intrinsics, site_from_camera, probe).exposure_dn;
   }
 
   for (const CameraSpec& c : s.cameras) std::filesystem::create_directories(out_dir / c.name);
@@ -221,6 +228,10 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
   int images = 0;
   std::string truth_frames = "index,t,distance_m,slip,illumination_gain,illumination_offset_dn\n";
   for (size_t i = 0; i < n_frames; ++i) {
+    if (baked) {
+      baked->Trim(options.bake_cache_mb << 20);
+      baked->BeginFrame();
+    }
     Frame frame;
     frame.index = static_cast<int64_t>(i);
     frame.t = geo.frame_times[i];
@@ -234,7 +245,7 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
           world.SiteFromCamera(cam, geo.site_from_rover[i].pose, frame.mast_azimuth_rad, frame.mast_elevation_rad);
       const RenderOptions frame_render = FrameRenderOptions(s, exposure_dn, frame.index, c, options.num_threads);
       const auto t0 = Clock::now();
-      const RenderedImage img = Render(world.surface(), cam.intrinsics, site_from_camera, s.lighting, frame_render);
+      const RenderedImage img = render(cam.intrinsics, site_from_camera, frame_render);
       render_seconds += Seconds(t0, Clock::now());
       ++images;
       WriteImage(out_dir / cam.name / file, img.image);
@@ -330,6 +341,7 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
   summary.imu_samples = static_cast<int>(ds.imu_samples.size());
   summary.wheel_samples = static_cast<int>(ds.wheel_samples.size());
   summary.render_ms_per_image = images > 0 ? 1000.0 * render_seconds / images : 0.0;
+  summary.renderer = baked ? "baked" : "exact";
   summary.seconds = Seconds(t_start, Clock::now());
   WriteJsonFile(out_dir / "truth" / "simulation.json", summary.ToJson());
   WriteDataset(ds, out_dir);  // dataset.json last: the folder is complete

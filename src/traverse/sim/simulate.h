@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 #include <utility>
 
+#include "traverse/sim/render.h"
 #include "traverse/sim/scenario.h"
 
 namespace traverse::sim {
@@ -23,6 +24,11 @@ struct SimulateOptions {
   bool write_depth = false;
   // Show a progress bar (terminal) or progress lines (logs).
   bool progress = true;
+  // The renderer's geometry (render.h); the baked pyramid by default.
+  RenderGeometry geometry = RenderGeometry::kBaked;
+  // Memory for the baked pyramid's tiles [MB], >= 64; least recently used
+  // tiles are evicted between frames beyond it (output bytes do not depend on it).
+  int64_t bake_cache_mb = 3072;
 };
 
 struct SimulationSummary {
@@ -37,6 +43,7 @@ struct SimulationSummary {
   int gpr_traces = 0;
   bool orbital = false;
   double render_ms_per_image = 0.0;
+  std::string renderer;  // "baked" or "exact"
   double seconds = 0.0;
   nlohmann::json ToJson() const;
 };

@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
+
 #include <map>
 #include <numbers>
 #include <opencv2/imgcodecs.hpp>
@@ -97,6 +99,8 @@ TEST_F(TinySimulation, DatasetReadsBackWithEverySensor) {
   for (const std::string& raster : ds.orbital) EXPECT_TRUE(std::filesystem::exists(ds.ImagePath(raster))) << raster;
   EXPECT_TRUE(std::filesystem::exists((*dir_) / "orbital" / "misregistration.json"));
   EXPECT_EQ(ds.metadata["scenario"], "tiny");
+  const nlohmann::json summary = nlohmann::json::parse(std::ifstream((*dir_) / "truth" / "simulation.json"));
+  EXPECT_EQ(summary.at("renderer"), "baked");
   for (const auto& [name, bytes] : Files((*dir_))) {
     EXPECT_EQ(name.find(".tmp"), std::string::npos) << name;
   }
@@ -105,7 +109,8 @@ TEST_F(TinySimulation, DatasetReadsBackWithEverySensor) {
 // The written images are exactly what a camera at the ground-truth pose
 // sees: groundtruth.tum agrees with the motion at the frame times, and
 // re-rendering a frame from that pose with the dataset's own calibration
-// reproduces the written pixels exactly.
+// (through a fresh baked pyramid, whose tiles do not depend on what the
+// simulator's pyramid had seen before) reproduces the written pixels exactly.
 TEST_F(TinySimulation, ImagesAreRenderedFromTheGroundTruthPoses) {
   const Dataset ds = ReadDataset((*dir_));
   const SimulatedWorld world(*scenario_);
@@ -113,7 +118,8 @@ TEST_F(TinySimulation, ImagesAreRenderedFromTheGroundTruthPoses) {
                                       ? JsonReader(&ds.metadata, "dataset.json", "metadata").Pose("site_from_world")
                                       : Rigid3d();
   const double exposure_dn = ds.metadata["exposure_dn"].get<double>();
-  for (size_t k : {size_t{0}, size_t{7}}) {
+  const BakedSurface baked(world.surface());
+  for (size_t k : {size_t{7}, size_t{0}}) {
     const Frame& frame = ds.frames[k];
     // The GT file (F0) at the frame time, taken back to the site frame.
     const Rigid3d site_from_rover = site_from_world * *ds.groundtruth->Interpolate(frame.t);
@@ -123,7 +129,7 @@ TEST_F(TinySimulation, ImagesAreRenderedFromTheGroundTruthPoses) {
     for (size_t c = 0; c < ds.cameras.size(); ++c) {
       const DatasetCamera& cam = ds.cameras[c];
       // Rendered from the exact pose (the file's agrees to 1e-8 m above).
-      const RenderedImage img = Render(world.surface(), cam.intrinsics, exact * cam.rover_from_camera,
+      const RenderedImage img = Render(baked, cam.intrinsics, exact * cam.rover_from_camera,
                                        scenario_->lighting, FrameRenderOptions(*scenario_, exposure_dn, frame.index, c));
       const cv::Mat back = cv::imread(ds.ImagePath(c == 0 ? frame.left : frame.right).string(), cv::IMREAD_UNCHANGED);
       EXPECT_EQ(cv::norm(back, img.image, cv::NORM_INF), 0.0) << "frame " << k << " camera " << cam.name;

@@ -1,6 +1,8 @@
 #include "traverse/sim/surface.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace traverse::sim {
 
@@ -36,6 +38,39 @@ std::optional<double> Surface::IntersectRay(const Eigen::Vector3d& origin, const
     prev = s;
   }
   return std::nullopt;
+}
+
+double Surface::HeightBound(double, double, double, double) const {
+  return std::numeric_limits<double>::infinity();
+}
+
+void Surface::HeightAndGradientAt(double x, double y, double* z, Eigen::Vector2d* gradient) const {
+  *z = Height(x, y);
+  const Eigen::Vector3d n = Normal(x, y);
+  const double nz = std::max(n.z(), 1e-3);  // vertical walls: a steep, finite slope
+  *gradient = Eigen::Vector2d(-n.x() / nz, -n.y() / nz);
+}
+
+void Surface::SampleGrid(double x0, double y0, double spacing, int n, float* z, float* gx, float* gy,
+                         float* albedo) const {
+  for (int j = 0; j < n; ++j) {
+    const double y = y0 + j * spacing;
+    for (int i = 0; i < n; ++i) {
+      const double x = x0 + i * spacing;
+      const size_t k = static_cast<size_t>(j) * n + i;
+      double h = 0.0;
+      Eigen::Vector2d g;
+      HeightAndGradientAt(x, y, &h, &g);
+      z[k] = static_cast<float>(h);
+      gx[k] = static_cast<float>(g.x());
+      gy[k] = static_cast<float>(g.y());
+      albedo[k] = static_cast<float>(FilteredAlbedo(x, y, spacing));
+    }
+  }
+}
+
+double PlaneSurface::HeightBound(double x0, double y0, double x1, double y1) const {
+  return z0_ + std::max(gx_ * x0, gx_ * x1) + std::max(gy_ * y0, gy_ * y1);
 }
 
 double PlaneSurface::Albedo(double x, double y) const {

@@ -80,6 +80,22 @@ class Surface {
   virtual bool Occluded(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double max_range) const {
     return IntersectRay(origin, dir, max_range).has_value();
   }
+
+  // For renderers that bake the surface into height-field tiles
+  // (baked_surface.h). Where rays can meet the surface: bounds() by default.
+  virtual Bounds2d Domain() const { return bounds(); }
+  // A certified upper bound of Height over [x0, x1] × [y0, y1]; +inf (no
+  // bound known) by default.
+  virtual double HeightBound(double x0, double y0, double x1, double y1) const;
+  // Height and its gradient (dz/dx, dz/dy) at (x, y); by default from
+  // Height() and Normal().
+  virtual void HeightAndGradientAt(double x, double y, double* z, Eigen::Vector2d* gradient) const;
+  // n × n samples at (x0 + i spacing, y0 + j spacing), row-major j n + i:
+  // height, gradient and FilteredAlbedo(x, y, spacing). By default from
+  // HeightAndGradientAt and FilteredAlbedo; a surface may answer a whole
+  // grid faster, with values independent of how the grid is chosen.
+  virtual void SampleGrid(double x0, double y0, double spacing, int n, float* z, float* gx, float* gy,
+                          float* albedo) const;
 };
 
 // A plane z = z0 + gx x + gy y with a smooth, multi-scale albedo pattern:
@@ -94,6 +110,7 @@ class PlaneSurface : public Surface {
   Eigen::Vector2d SmoothGradient(double, double) const override { return {gx_, gy_}; }
   double Albedo(double x, double y) const override;
   Eigen::Vector3d Normal(double, double) const override { return Eigen::Vector3d(-gx_, -gy_, 1.0).normalized(); }
+  double HeightBound(double x0, double y0, double x1, double y1) const override;
 
  private:
   Bounds2d bounds_;

@@ -1486,6 +1486,100 @@ bool Terrain::Occluded(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir
 // ---------------------------------------------------------------------------
 // Albedo.
 
+Bounds2d Terrain::Domain() const {
+  const Bounds2d& b = options_.bounds;
+  const double m = options_.margin_m;
+  return {b.x_min - m, b.x_max + m, b.y_min - m, b.y_max + m};
+}
+
+double Terrain::HeightBound(double x0, double y0, double x1, double y1) const {
+  const auto clamp_x = [&](double x, int64_t n, double size) {
+    return std::clamp<int64_t>(static_cast<int64_t>(std::floor((x - x0_) / size)), 0, n - 1);
+  };
+  const auto clamp_y = [&](double y, int64_t n, double size) {
+    return std::clamp<int64_t>(static_cast<int64_t>(std::floor((y - y0_) / size)), 0, n - 1);
+  };
+  if ((x1 - x0) * (y1 - y0) > 16.0 * kTileSize * kTileSize) {
+    double z = -kInf;
+    for (int64_t j = clamp_y(y0, num_blocks_y_, kBlockSize); j <= clamp_y(y1, num_blocks_y_, kBlockSize); ++j) {
+      for (int64_t i = clamp_x(x0, num_blocks_x_, kBlockSize); i <= clamp_x(x1, num_blocks_x_, kBlockSize); ++i) {
+        z = std::max(z, block_z_max_[static_cast<size_t>(j * num_blocks_x_ + i)]);
+      }
+    }
+    return z;
+  }
+  double z = -kInf;
+  for (int64_t tj = clamp_y(y0, num_tiles_y_, kTileSize); tj <= clamp_y(y1, num_tiles_y_, kTileSize); ++tj) {
+    for (int64_t ti = clamp_x(x0, num_tiles_x_, kTileSize); ti <= clamp_x(x1, num_tiles_x_, kTileSize); ++ti) {
+      const TilePlane p = GetTileBound(ti, tj);
+      // The plane's maximum over the tile ∩ rectangle, at a corner.
+      const double cx = x0_ + (static_cast<double>(ti) + 0.5) * kTileSize;
+      const double cy = y0_ + (static_cast<double>(tj) + 0.5) * kTileSize;
+      const double ax = std::max(x0, cx - 0.5 * kTileSize), bx = std::min(x1, cx + 0.5 * kTileSize);
+      const double ay = std::max(y0, cy - 0.5 * kTileSize), by = std::min(y1, cy + 0.5 * kTileSize);
+      z = std::max(z, p.z + std::max(p.gx * (ax - cx), p.gx * (bx - cx)) + std::max(p.gy * (ay - cy), p.gy * (by - cy)));
+    }
+  }
+  return z;
+}
+
+void Terrain::HeightAndGradientAt(double x, double y, double* z, Eigen::Vector2d* gradient) const {
+  const NoiseSample s = HeightAndGradient(x, y);
+  *z = s.value;
+  *gradient = s.gradient;
+}
+
+void Terrain::SampleGrid(double x0, double y0, double spacing, int n, float* z, float* gx, float* gy,
+                         float* albedo) const {
+  if (spacing < 1.0 / 16.0 || options_.kind != TerrainKind::kPolygons || rock_density_ <= 0.0) {
+    Surface::SampleGrid(x0, y0, spacing, n, z, gx, gy, albedo);
+    return;
+  }
+  const double span = (n - 1) * spacing;
+  // Grids coarser than the largest rock sample the rock-free ground: a rock
+  // there is smaller than a texel (point samples of it would only alias).
+  const std::vector<RockShape> rocks =
+      spacing <= options_.rock_diameter_max_m ? GenerateRocks(x0, y0, x0 + span, y0 + span) : std::vector<RockShape>{};
+  // Each sample's candidate rocks: those whose bounding circle reaches it.
+  std::vector<std::vector<uint32_t>> at(static_cast<size_t>(n) * n);
+  for (size_t k = 0; k < rocks.size(); ++k) {
+    const RockShape& r = rocks[k];
+    const int i0 = std::max(0, static_cast<int>(std::ceil((r.cx - r.reach - x0) / spacing)));
+    const int i1 = std::min(n - 1, static_cast<int>(std::floor((r.cx + r.reach - x0) / spacing)));
+    const int j0 = std::max(0, static_cast<int>(std::ceil((r.cy - r.reach - y0) / spacing)));
+    const int j1 = std::min(n - 1, static_cast<int>(std::floor((r.cy + r.reach - y0) / spacing)));
+    for (int j = j0; j <= j1; ++j) {
+      for (int i = i0; i <= i1; ++i) at[static_cast<size_t>(j) * n + i].push_back(static_cast<uint32_t>(k));
+    }
+  }
+  for (int j = 0; j < n; ++j) {
+    const double y = y0 + j * spacing;
+    for (int i = 0; i < n; ++i) {
+      const double x = x0 + i * spacing;
+      const size_t k = static_cast<size_t>(j) * n + i;
+      NoiseSample s = Evaluate(x, y, true, nullptr, nullptr, 0);
+      const RockShape* rock = nullptr;
+      double rock_height = 0.0;
+      for (const uint32_t r : at[k]) {
+        NoiseSample add;
+        if (AddRock(rocks[r], x, y, &add)) {
+          s.value += add.value;
+          s.gradient += add.gradient;
+          if (add.value > 0.0) {
+            rock = &rocks[r];
+            rock_height = add.value;
+          }
+          break;  // rocks do not overlap
+        }
+      }
+      z[k] = static_cast<float>(s.value);
+      gx[k] = static_cast<float>(s.gradient.x());
+      gy[k] = static_cast<float>(s.gradient.y());
+      albedo[k] = static_cast<float>(std::clamp(PolygonAlbedoWithRock(x, y, std::max(spacing, 1e-5), rock, rock_height), 0.0, 1.0));
+    }
+  }
+}
+
 double Terrain::Albedo(double x, double y) const { return FilteredAlbedo(x, y, 0.0); }
 
 double Terrain::FilteredAlbedo(double x, double y, double footprint_m) const {
@@ -1514,6 +1608,12 @@ inline double GravelLayer(double x, double y, double scale, double contrast, dou
 }  // namespace
 
 double Terrain::PolygonAlbedo(double x, double y, double fp) const {
+  double rh = 0.0;
+  const RockShape* r = RockAt(x, y, &rh);
+  return PolygonAlbedoWithRock(x, y, fp, r, rh);
+}
+
+double Terrain::PolygonAlbedoWithRock(double x, double y, double fp, const RockShape* r, double rh) const {
   const TerrainOptions& o = options_;
   const uint64_t gravel_seed = StreamSeed(o.seed, kStreamGravel);
   double a = o.ground_albedo;
@@ -1532,8 +1632,7 @@ double Terrain::PolygonAlbedo(double x, double y, double fp) const {
   a *= GravelLayer(x, y, 0.004, c, 0.1, gravel_gap_mean_, gravel_seed + 2, fp);
   a *= 1.0 + 0.25 * albedo_fine_.FilteredValue(x, y, fp);
   // Rocks.
-  double rh = 0.0;
-  if (const RockShape* r = RockAt(x, y, &rh)) {
+  if (r != nullptr) {
     const double alpha = Smoothstep(0.0, std::min(0.003, 0.5 * static_cast<double>(r->h)), rh);
     const double ox = UnitFromHash(r->id, 20) * 100.0, oy = UnitFromHash(r->id, 21) * 100.0;
     double ra = r->albedo * std::exp(0.6 * rock_texture_.FilteredValue(x + ox, y + oy, fp));

@@ -173,6 +173,17 @@ class Terrain : public Surface {
   std::optional<double> IntersectRay(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir,
                                      double max_range) const override;
   bool Occluded(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double max_range) const override;
+  // bounds + margin: rays beyond it miss.
+  Bounds2d Domain() const override;
+  // From the 2 m tile bound planes (the 16 m block maxima for large rectangles).
+  double HeightBound(double x0, double y0, double x1, double y1) const override;
+  void HeightAndGradientAt(double x, double y, double* z, Eigen::Vector2d* gradient) const override;
+  // Grids coarser than 1/16 m generate their rocks once for the grid instead
+  // of building the ray-casting tiles under every sample (the same rocks and
+  // values); grids coarser than rock_diameter_max_m sample the rock-free
+  // ground (every rock is below their texel).
+  void SampleGrid(double x0, double y0, double spacing, int n, float* z, float* gx, float* gy,
+                  float* albedo) const override;
   // Every trough segment meeting bounds + margin.
   std::vector<TroughSegment> Troughs() const override;
   // Every rock whose centre lies in bounds() (about 20 per m² by default;
@@ -241,6 +252,8 @@ class Terrain : public Surface {
   template <bool kShadow>
   std::optional<double> Cast(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double max_range) const;
   double PolygonAlbedo(double x, double y, double footprint_m) const;
+  // With the rock at (x, y) (nullptr if none) and its height there given.
+  double PolygonAlbedoWithRock(double x, double y, double footprint_m, const RockShape* rock, double rock_height) const;
   double FlatAlbedo(double x, double y, double footprint_m) const;
   void BuildPolygons();
   void BuildBlockBounds();
