@@ -1,19 +1,24 @@
 // Cost of rendering one image of the polygon terrain from the Devon-like
-// stereo camera (70° horizontal FOV, 1 m above ground, 20° down), on one
-// thread, at 640×480 and 1280×960, and of one IntersectRay.
+// stereo camera (70° horizontal FOV, 1 m above ground, 20° down), and of one
+// ray.
 //
-// "Warm" renders move the camera 0.2 m per iteration (as a rover between
-// frames) on a terrain whose tile cache was filled by a first render; "Cold"
-// renders each frame on a fresh terrain (the first frame of a run).
+// BM_Baked: the simulator's renderer (the baked pyramid, baked_surface.h) at
+// 640×480 and 1024×768 on one and two threads. Each iteration moves the
+// camera 0.2 m (as a rover between frames), so the new ground it sees is
+// baked in the timed render; the pyramid was filled by a first render.
+// BM_RenderWarm / BM_RenderCold: the exact caster (the reference), warm and
+// on a fresh terrain.
 //
-//   ./bench_render --benchmark_filter=Warm
+//   ./bench_render --benchmark_filter=Baked
 #include <benchmark/benchmark.h>
 
 #include <cmath>
 #include <memory>
 #include <numbers>
 #include <random>
+#include <vector>
 
+#include "traverse/sim/baked_surface.h"
 #include "traverse/sim/render.h"
 #include "traverse/sim/terrain.h"
 
@@ -35,6 +40,65 @@ Rigid3d CameraPose(const Surface& s, double x, double y) {
   return Rigid3d(r, Eigen::Vector3d(x, y, s.SmoothHeight(x, y) + 1.0));
 }
 
+void BM_Baked(benchmark::State& state) {
+  const Terrain terrain(TerrainOptions{});
+  const BakedSurface baked(terrain);
+  const PinholeCamera cam = DevonCamera(static_cast<int>(state.range(0)));
+  RenderOptions options;  // adaptive 4× supersampling, shadows
+  options.num_threads = static_cast<int>(state.range(1));
+  Render(baked, cam, CameraPose(terrain, 10.0, 0.0), Lighting{}, options);
+  double x = 10.0;
+  for (auto _ : state) {
+    x += 0.2;
+    benchmark::DoNotOptimize(Render(baked, cam, CameraPose(terrain, x, 0.0), Lighting{}, options));
+  }
+  state.counters["tiles"] = static_cast<double>(baked.CachedTiles());
+  state.counters["cache_MB"] = static_cast<double>(baked.CacheBytes()) / 1e6;
+}
+BENCHMARK(BM_Baked)
+    ->Args({640, 1})
+    ->Args({640, 2})
+    ->Args({1024, 1})
+    ->Args({1024, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(3.0)
+    ->UseRealTime();
+
+void BM_BakedCold(benchmark::State& state) {
+  const PinholeCamera cam = DevonCamera(640);
+  RenderOptions options;
+  for (auto _ : state) {
+    state.PauseTiming();
+    auto terrain = std::make_unique<Terrain>(TerrainOptions{});
+    auto baked = std::make_unique<BakedSurface>(*terrain);
+    state.ResumeTiming();
+    benchmark::DoNotOptimize(Render(*baked, cam, CameraPose(*terrain, 10.0, 0.0), Lighting{}, options));
+    state.PauseTiming();
+    baked.reset();
+    terrain.reset();
+    state.ResumeTiming();
+  }
+}
+BENCHMARK(BM_BakedCold)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+void BM_BakedRay(benchmark::State& state) {
+  const Terrain terrain(TerrainOptions{});
+  const BakedSurface baked(terrain);
+  const Eigen::Vector3d origin(10.0, 0.0, terrain.SmoothHeight(10.0, 0.0) + 1.0);
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> el(-47.7, -0.5), az(-35.0, 35.0);
+  std::vector<Eigen::Vector3d> dirs(4096);
+  for (Eigen::Vector3d& d : dirs) {
+    const double e = el(rng) * std::numbers::pi / 180, a = az(rng) * std::numbers::pi / 180;
+    d = {std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e)};
+  }
+  const double pixel_angle = std::tan(35.0 * std::numbers::pi / 180) / 320.0;
+  for (const Eigen::Vector3d& d : dirs) baked.Intersect(origin, d, 2000.0, pixel_angle);  // bake
+  size_t k = 0;
+  for (auto _ : state) benchmark::DoNotOptimize(baked.Intersect(origin, dirs[k++ & 4095], 2000.0, pixel_angle));
+}
+BENCHMARK(BM_BakedRay);
+
 void BM_RenderWarm(benchmark::State& state) {
   const Terrain terrain(TerrainOptions{});
   const PinholeCamera cam = DevonCamera(static_cast<int>(state.range(0)));
@@ -48,7 +112,7 @@ void BM_RenderWarm(benchmark::State& state) {
   state.counters["tiles"] = static_cast<double>(terrain.CachedTiles());
   state.counters["cache_MB"] = static_cast<double>(terrain.CacheBytes()) / 1e6;
 }
-BENCHMARK(BM_RenderWarm)->Arg(640)->Arg(1280)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_RenderWarm)->Arg(640)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
 void BM_RenderCold(benchmark::State& state) {
   const PinholeCamera cam = DevonCamera(static_cast<int>(state.range(0)));
