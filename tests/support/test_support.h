@@ -76,6 +76,25 @@ std::string ErrorMessage(Fn&& fn) {
   return "";
 }
 
+// Runs `fn`, which must throw traverse::OptionError, and returns the struct
+// and field(s) it names, "Owner.field" ("Owner.a/b" for several); a test
+// failure (and "") if it throws nothing or another error.
+template <typename Fn>
+std::string OptionErrorField(Fn&& fn) {
+  try {
+    fn();
+  } catch (const ::traverse::OptionError& e) {
+    std::string out = e.owner() + ".";
+    for (size_t i = 0; i < e.fields().size(); ++i) out += (i > 0 ? "/" : "") + e.fields()[i];
+    return out;
+  } catch (const ::traverse::Error& e) {
+    ADD_FAILURE() << "a traverse::Error that is not an OptionError: " << e.what();
+    return "";
+  }
+  ADD_FAILURE() << "no traverse::OptionError thrown";
+  return "";
+}
+
 }  // namespace traverse::testing
 
 // Skips the current test with a message naming the missing path when a real
