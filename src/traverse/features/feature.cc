@@ -33,6 +33,7 @@ void Features::CheckConsistent() const {
 }
 
 void FeatureOptions::Bind(OptionsBinder& binder) {
+  OptionsBinder::Scope scope(binder, "FeatureOptions");
   surf.Bind(binder);
   sift.Bind(binder);
   orb.Bind(binder);
@@ -52,16 +53,17 @@ std::unique_ptr<FeatureExtractor> MakeFeatureExtractor(const std::string& name, 
   }
   if (name == "sift") return std::make_unique<SiftExtractor>(options.sift);
   if (name == "orb") return std::make_unique<OrbExtractor>(options.orb);
-  throw Error("--features", "", fmt::format("one of surf, usurf, sift, orb, got '{}'", name));
+  throw Error("MakeFeatureExtractor", "name", fmt::format("one of surf, usurf, sift, orb, got '{}'", name));
 }
 
 void BucketingOptions::Check() const {
-  if (cell_width < 1) throw Error("bucketing options", "cell_width", fmt::format("at least 1 px, got {}", cell_width));
+  constexpr const char* kOwner = "BucketingOptions";
+  if (cell_width < 1) throw OptionError(kOwner, "cell_width", fmt::format("at least 1 px, got {}", cell_width));
   if (cell_height < 1) {
-    throw Error("bucketing options", "cell_height", fmt::format("at least 1 px, got {}", cell_height));
+    throw OptionError(kOwner, "cell_height", fmt::format("at least 1 px, got {}", cell_height));
   }
   if (max_per_cell < 1) {
-    throw Error("bucketing options", "max_per_cell", fmt::format("at least 1, got {}", max_per_cell));
+    throw OptionError(kOwner, "max_per_cell", fmt::format("at least 1, got {}", max_per_cell));
   }
 }
 

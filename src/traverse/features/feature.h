@@ -134,7 +134,7 @@ struct SurfOptions {
   int num_threads = 1;
 
   void Bind(OptionsBinder& binder);
-  void Check() const;  // throws Error("--surf-...", "", ...)
+  void Check() const;  // throws OptionError("SurfOptions", field, ...)
 };
 
 struct SiftOptions {
@@ -150,7 +150,7 @@ struct SiftOptions {
   double sigma = 1.6;
 
   void Bind(OptionsBinder& binder);
-  void Check() const;  // throws Error("--sift-...", "", ...)
+  void Check() const;  // throws OptionError("SiftOptions", field, ...)
 };
 
 struct OrbOptions {
@@ -162,7 +162,7 @@ struct OrbOptions {
   int patch_size = 31;        // rBRIEF / orientation patch [px] (>= 2)
 
   void Bind(OptionsBinder& binder);
-  void Check() const;  // throws Error("--orb-...", "", ...)
+  void Check() const;  // throws OptionError("OrbOptions", field, ...)
 };
 
 struct FeatureOptions {
@@ -176,8 +176,9 @@ struct FeatureOptions {
 };
 
 // "surf", "usurf" (SURF with upright = true), "sift" or "orb", configured from
-// the matching member of `options` (checked). Throws Error("--features", "",
-// ...) for any other name.
+// the matching member of `options` (checked). Throws Error("MakeFeatureExtractor",
+// "name", ...) for any other name: a parameter, not an options field, so code
+// that binds the name to a flag checks it itself first.
 std::unique_ptr<FeatureExtractor> MakeFeatureExtractor(const std::string& name, const FeatureOptions& options = {});
 
 // ----------------------------------------------------------------------------
@@ -192,7 +193,7 @@ struct BucketingOptions {
   int cell_height = 64;
   int max_per_cell = 8;   // keypoints kept per cell (>= 1)
 
-  void Check() const;  // throws Error("bucketing options", field, ...)
+  void Check() const;  // throws OptionError("BucketingOptions", field, ...)
 };
 
 // Indices (ascending) of the kept keypoints: in every cell, the max_per_cell

@@ -68,7 +68,7 @@ TEST(FeatureFactory, MakesEveryExtractorByName) {
     EXPECT_EQ(f.descriptor_type, e.type);
   }
   const std::string message = testing::ErrorMessage([] { MakeFeatureExtractor("akaze"); });
-  EXPECT_NE(message.find("--features"), std::string::npos);
+  EXPECT_NE(message.find("MakeFeatureExtractor: name: expected one of"), std::string::npos) << message;
   EXPECT_NE(message.find("akaze"), std::string::npos);
   // "usurf" is SURF with upright forced.
   EXPECT_TRUE(dynamic_cast<const SurfExtractor&>(*MakeFeatureExtractor("usurf")).options().upright);
@@ -93,15 +93,60 @@ TEST(FeatureOptions, BindToTheCommandLineAndCheck) {
   EXPECT_EQ(settings["surf-max-features"], 500);
   EXPECT_EQ(settings["orb-fast-threshold"], 20);
 
+  // The checks name struct fields; the live binder turns the fields it bound
+  // into their flags.
   FeatureOptions bad;
   bad.orb.scale_factor = 1.0;
-  EXPECT_NE(testing::ErrorMessage([&] { bad.Check(); }).find("--orb-scale-factor"), std::string::npos);
+  EXPECT_EQ(testing::ErrorMessage([&] { bad.Check(); }).rfind("--orb-scale-factor: expected a ratio above 1", 0), 0);
   bad = {};
   bad.sift.edge_threshold = 0.5;
-  EXPECT_NE(testing::ErrorMessage([&] { bad.Check(); }).find("--sift-edge-threshold"), std::string::npos);
+  EXPECT_EQ(testing::ErrorMessage([&] { bad.Check(); }).rfind("--sift-edge-threshold: expected", 0), 0);
+  bad = {};
+  bad.surf.hessian_threshold = -1.0;
+  EXPECT_EQ(testing::ErrorMessage([&] { bad.Check(); }).rfind("--surf-hessian-threshold: expected", 0), 0);
+  // MatchOptions is not bound here: the message names the struct and field.
   MatchOptions bad_match;
   bad_match.max_ratio = 1.5f;
-  EXPECT_NE(testing::ErrorMessage([&] { bad_match.Check(); }).find("--match-ratio"), std::string::npos);
+  EXPECT_EQ(
+      testing::ErrorMessage([&] { bad_match.Check(); }).rfind("MatchOptions: max_ratio: expected a ratio in (0, 1]", 0),
+      0);
+}
+
+TEST(FeatureOptions, ChecksNameTheFieldWithoutABinder) {
+  FeatureOptions bad;
+  bad.orb.scale_factor = 1.0;
+  EXPECT_EQ(testing::ErrorMessage([&] { bad.Check(); }).rfind("OrbOptions: scale_factor: expected a ratio above 1", 0),
+            0);
+  bad = {};
+  bad.sift.edge_threshold = 0.5;
+  EXPECT_EQ(testing::ErrorMessage([&] { bad.Check(); }).rfind("SiftOptions: edge_threshold: expected", 0), 0);
+  MatchOptions bad_match;
+  bad_match.max_distance = 0.0f;
+  EXPECT_EQ(testing::ErrorMessage([&] { bad_match.Check(); }).rfind("MatchOptions: max_distance: expected", 0), 0);
+  const BucketingOptions bad_bucketing{.max_per_cell = 0};
+  EXPECT_EQ(testing::ErrorMessage([&] { bad_bucketing.Check(); }).rfind("BucketingOptions: max_per_cell: expected", 0),
+            0);
+  // Each is an OptionError naming its struct and field.
+  using testing::OptionErrorField;
+  EXPECT_EQ(OptionErrorField([] { SurfOptions{.num_layers = 9}.Check(); }), "SurfOptions.num_layers");
+  EXPECT_EQ(OptionErrorField([] { SiftOptions{.sigma = 0.0}.Check(); }), "SiftOptions.sigma");
+  EXPECT_EQ(OptionErrorField([] { OrbOptions{.patch_size = 1}.Check(); }), "OrbOptions.patch_size");
+  EXPECT_EQ(OptionErrorField([] { MatchOptions{.max_ratio = 0.0f}.Check(); }), "MatchOptions.max_ratio");
+  EXPECT_EQ(OptionErrorField([] { BucketingOptions{.cell_height = 0}.Check(); }), "BucketingOptions.cell_height");
+  FeatureOptions nested;
+  nested.sift.num_octave_layers = 0;
+  EXPECT_EQ(OptionErrorField([&] { nested.Check(); }), "SiftOptions.num_octave_layers");
+}
+
+TEST(MatchOptions, BindNamesTheFieldsFlags) {
+  CLI::App app;
+  OptionsBinder binder(&app);
+  MatchOptions options;
+  options.Bind(binder);
+  EXPECT_EQ(binder.FlagFor("MatchOptions", "max_ratio"), "--match-ratio");
+  EXPECT_EQ(binder.FlagFor("MatchOptions", "max_distance"), "--match-max-distance");
+  options.max_distance = -1.0f;
+  EXPECT_EQ(testing::ErrorMessage([&] { options.Check(); }).rfind("--match-max-distance: expected", 0), 0);
 }
 
 // ----------------------------------------------------------------------------

@@ -12,23 +12,24 @@
 namespace traverse {
 
 void LkTrackerOptions::Check() const {
-  const char* kWhere = "LK tracker options";
+  constexpr const char* kOwner = "LkTrackerOptions";
   if (window_px < 3 || window_px % 2 == 0) {
-    throw Error(kWhere, "window_px", fmt::format("an odd window side >= 3 [px], got {}", window_px));
+    throw OptionError(kOwner, "window_px", fmt::format("an odd window side >= 3 [px], got {}", window_px));
   }
-  if (levels < 0 || levels > 8) throw Error(kWhere, "levels", fmt::format("0 to 8 levels, got {}", levels));
+  if (levels < 0 || levels > 8) throw OptionError(kOwner, "levels", fmt::format("0 to 8 levels, got {}", levels));
   if (backward_levels < 0 || backward_levels > levels) {
-    throw Error(kWhere, "backward_levels", fmt::format("0 to levels ({}), got {}", levels, backward_levels));
+    throw OptionError(kOwner, "backward_levels", fmt::format("0 to levels ({}), got {}", levels, backward_levels));
   }
   if (!(max_fb_error_px > 0.0f)) {
-    throw Error(kWhere, "max_fb_error_px", fmt::format("a positive distance [px], got {}", max_fb_error_px));
+    throw OptionError(kOwner, "max_fb_error_px", fmt::format("a positive distance [px], got {}", max_fb_error_px));
   }
   if (max_iterations < 1) {
-    throw Error(kWhere, "max_iterations", fmt::format("at least 1, got {}", max_iterations));
+    throw OptionError(kOwner, "max_iterations", fmt::format("at least 1, got {}", max_iterations));
   }
-  if (!(epsilon >= 0.0)) throw Error(kWhere, "epsilon", fmt::format("a non-negative step [px], got {}", epsilon));
+  if (!(epsilon >= 0.0)) throw OptionError(kOwner, "epsilon", fmt::format("a non-negative step [px], got {}", epsilon));
   if (!(min_eigen_threshold >= 0.0)) {
-    throw Error(kWhere, "min_eigen_threshold", fmt::format("a non-negative threshold, got {}", min_eigen_threshold));
+    throw OptionError(kOwner, "min_eigen_threshold",
+                      fmt::format("a non-negative threshold, got {}", min_eigen_threshold));
   }
 }
 

@@ -62,7 +62,7 @@ struct LkTrackerOptions {
   // along the edge is unknown) are not tracked.
   double min_eigen_threshold = 1e-3;
 
-  void Check() const;  // throws Error("LK tracker options", field, ...)
+  void Check() const;  // throws OptionError("LkTrackerOptions", field, ...)
 };
 
 // An image's LK pyramid: each level with OpenCV's border and interleaved

@@ -212,16 +212,20 @@ TEST_F(LkShift, SameAsCallingOpenCvDirectly) {
 
 TEST(LkTrackerOptions, RejectsBadSettingsByName) {
   EXPECT_NO_THROW(LkTrackerOptions{}.Check());
-  const auto message = [](auto change) {
+  const auto field = [](auto change) {
     LkTrackerOptions o;
     change(o);
-    return testing::ErrorMessage([&] { o.Check(); });
+    return testing::OptionErrorField([&] { o.Check(); });
   };
-  EXPECT_NE(message([](LkTrackerOptions& o) { o.window_px = 8; }).find("window_px"), std::string::npos);
-  EXPECT_NE(message([](LkTrackerOptions& o) { o.levels = -1; }).find("levels"), std::string::npos);
-  EXPECT_NE(message([](LkTrackerOptions& o) { o.backward_levels = 4; }).find("backward_levels"), std::string::npos);
-  EXPECT_NE(message([](LkTrackerOptions& o) { o.max_fb_error_px = 0.0f; }).find("max_fb_error_px"), std::string::npos);
-  EXPECT_NE(message([](LkTrackerOptions& o) { o.max_iterations = 0; }).find("max_iterations"), std::string::npos);
+  EXPECT_EQ(field([](LkTrackerOptions& o) { o.window_px = 8; }), "LkTrackerOptions.window_px");
+  EXPECT_EQ(field([](LkTrackerOptions& o) { o.levels = -1; }), "LkTrackerOptions.levels");
+  EXPECT_EQ(field([](LkTrackerOptions& o) { o.backward_levels = 4; }), "LkTrackerOptions.backward_levels");
+  EXPECT_EQ(field([](LkTrackerOptions& o) { o.max_fb_error_px = 0.0f; }), "LkTrackerOptions.max_fb_error_px");
+  EXPECT_EQ(field([](LkTrackerOptions& o) { o.max_iterations = 0; }), "LkTrackerOptions.max_iterations");
+  LkTrackerOptions o;
+  o.window_px = 8;
+  EXPECT_EQ(testing::ErrorMessage([&] { o.Check(); }),
+            "LkTrackerOptions: window_px: expected an odd window side >= 3 [px], got 8");
 }
 
 TEST(LkPyramid, RecordsItsWindowAndLevels) {

@@ -18,19 +18,22 @@
 namespace traverse {
 
 void MatchOptions::Bind(OptionsBinder& b) {
-  b.Add("match-ratio", &max_ratio, "matching: Lowe's ratio test, best < ratio · second best (1 = off)");
-  b.Add("match-mutual", &mutual, "matching: require mutual best matches");
-  b.Add("match-max-distance", &max_distance, "matching: maximum descriptor distance");
-  b.Add("match-laplacian-sign", &use_laplacian_sign, "matching: never pair opposite Laplacian signs (SURF)");
-  b.Add("match-threads", &num_threads, "matching: threads (<= 0: all cores)");
+  OptionsBinder::Scope scope(b, "MatchOptions");
+  b.Add("match-ratio", &max_ratio, "max_ratio", "matching: Lowe's ratio test, best < ratio · second best (1 = off)");
+  b.Add("match-mutual", &mutual, "mutual", "matching: require mutual best matches");
+  b.Add("match-max-distance", &max_distance, "max_distance", "matching: maximum descriptor distance");
+  b.Add("match-laplacian-sign", &use_laplacian_sign, "use_laplacian_sign",
+        "matching: never pair opposite Laplacian signs (SURF)");
+  b.Add("match-threads", &num_threads, "num_threads", "matching: threads (<= 0: all cores)");
 }
 
 void MatchOptions::Check() const {
+  constexpr const char* kOwner = "MatchOptions";
   if (!(max_ratio > 0.0f && max_ratio <= 1.0f)) {
-    throw Error("--match-ratio", "", fmt::format("a ratio in (0, 1], got {}", max_ratio));
+    throw OptionError(kOwner, "max_ratio", fmt::format("a ratio in (0, 1], got {}", max_ratio));
   }
   if (!(max_distance > 0.0f)) {  // +inf allowed
-    throw Error("--match-max-distance", "", fmt::format("a positive distance, got {}", max_distance));
+    throw OptionError(kOwner, "max_distance", fmt::format("a positive distance, got {}", max_distance));
   }
 }
 

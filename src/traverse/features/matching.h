@@ -61,7 +61,7 @@ struct MatchOptions {
   int num_threads = 1;
 
   void Bind(OptionsBinder& binder);
-  void Check() const;  // throws Error("--match-...", "", ...)
+  void Check() const;  // throws OptionError("MatchOptions", field, ...)
 };
 
 // Matches of every query feature against every train feature. Query and

@@ -17,49 +17,61 @@
 namespace traverse {
 
 void SiftOptions::Bind(OptionsBinder& b) {
-  b.Add("sift-max-features", &max_features, "SIFT: keep the best this many keypoints (0 = all)");
-  b.Add("sift-octave-layers", &num_octave_layers, "SIFT: DoG layers per octave");
-  b.Add("sift-contrast-threshold", &contrast_threshold, "SIFT: DoG contrast threshold");
-  b.Add("sift-edge-threshold", &edge_threshold, "SIFT: edge (curvature ratio) threshold");
-  b.Add("sift-sigma", &sigma, "SIFT: blur of the base octave [px]");
+  OptionsBinder::Scope scope(b, "SiftOptions");
+  b.Add("sift-max-features", &max_features, "max_features", "SIFT: keep the best this many keypoints (0 = all)");
+  b.Add("sift-octave-layers", &num_octave_layers, "num_octave_layers", "SIFT: DoG layers per octave");
+  b.Add("sift-contrast-threshold", &contrast_threshold, "contrast_threshold", "SIFT: DoG contrast threshold");
+  b.Add("sift-edge-threshold", &edge_threshold, "edge_threshold", "SIFT: edge (curvature ratio) threshold");
+  b.Add("sift-sigma", &sigma, "sigma", "SIFT: blur of the base octave [px]");
 }
 
 void SiftOptions::Check() const {
-  if (max_features < 0) throw Error("--sift-max-features", "", fmt::format("a non-negative count, got {}", max_features));
+  constexpr const char* kOwner = "SiftOptions";
+  if (max_features < 0) {
+    throw OptionError(kOwner, "max_features", fmt::format("a non-negative count, got {}", max_features));
+  }
   if (num_octave_layers < 1 || num_octave_layers > 10) {
-    throw Error("--sift-octave-layers", "", fmt::format("1 to 10 layers, got {}", num_octave_layers));
+    throw OptionError(kOwner, "num_octave_layers", fmt::format("1 to 10 layers, got {}", num_octave_layers));
   }
   if (!(std::isfinite(contrast_threshold) && contrast_threshold > 0.0)) {
-    throw Error("--sift-contrast-threshold", "", fmt::format("a positive number, got {}", contrast_threshold));
+    throw OptionError(kOwner, "contrast_threshold", fmt::format("a positive number, got {}", contrast_threshold));
   }
   if (!(std::isfinite(edge_threshold) && edge_threshold > 1.0)) {
-    throw Error("--sift-edge-threshold", "", fmt::format("a ratio above 1, got {}", edge_threshold));
+    throw OptionError(kOwner, "edge_threshold", fmt::format("a ratio above 1, got {}", edge_threshold));
   }
-  if (!(std::isfinite(sigma) && sigma > 0.0)) throw Error("--sift-sigma", "", fmt::format("a positive blur, got {}", sigma));
+  if (!(std::isfinite(sigma) && sigma > 0.0)) {
+    throw OptionError(kOwner, "sigma", fmt::format("a positive blur, got {}", sigma));
+  }
 }
 
 void OrbOptions::Bind(OptionsBinder& b) {
-  b.Add("orb-max-features", &max_features, "ORB: number of keypoints to keep");
-  b.Add("orb-scale-factor", &scale_factor, "ORB: pyramid scale ratio");
-  b.Add("orb-levels", &num_levels, "ORB: pyramid levels");
-  b.Add("orb-edge-threshold", &edge_threshold, "ORB: border without features [px]");
-  b.Add("orb-fast-threshold", &fast_threshold, "ORB: FAST intensity threshold");
-  b.Add("orb-patch-size", &patch_size, "ORB: descriptor patch size [px]");
+  OptionsBinder::Scope scope(b, "OrbOptions");
+  b.Add("orb-max-features", &max_features, "max_features", "ORB: number of keypoints to keep");
+  b.Add("orb-scale-factor", &scale_factor, "scale_factor", "ORB: pyramid scale ratio");
+  b.Add("orb-levels", &num_levels, "num_levels", "ORB: pyramid levels");
+  b.Add("orb-edge-threshold", &edge_threshold, "edge_threshold", "ORB: border without features [px]");
+  b.Add("orb-fast-threshold", &fast_threshold, "fast_threshold", "ORB: FAST intensity threshold");
+  b.Add("orb-patch-size", &patch_size, "patch_size", "ORB: descriptor patch size [px]");
 }
 
 void OrbOptions::Check() const {
-  if (max_features < 1) throw Error("--orb-max-features", "", fmt::format("a positive count, got {}", max_features));
-  if (!(std::isfinite(scale_factor) && scale_factor > 1.0)) {
-    throw Error("--orb-scale-factor", "", fmt::format("a ratio above 1, got {}", scale_factor));
+  constexpr const char* kOwner = "OrbOptions";
+  if (max_features < 1) {
+    throw OptionError(kOwner, "max_features", fmt::format("a positive count, got {}", max_features));
   }
-  if (num_levels < 1 || num_levels > 32) throw Error("--orb-levels", "", fmt::format("1 to 32, got {}", num_levels));
+  if (!(std::isfinite(scale_factor) && scale_factor > 1.0)) {
+    throw OptionError(kOwner, "scale_factor", fmt::format("a ratio above 1, got {}", scale_factor));
+  }
+  if (num_levels < 1 || num_levels > 32) {
+    throw OptionError(kOwner, "num_levels", fmt::format("1 to 32, got {}", num_levels));
+  }
   if (edge_threshold < 0) {
-    throw Error("--orb-edge-threshold", "", fmt::format("a non-negative border, got {}", edge_threshold));
+    throw OptionError(kOwner, "edge_threshold", fmt::format("a non-negative border, got {}", edge_threshold));
   }
   if (fast_threshold < 1 || fast_threshold > 255) {
-    throw Error("--orb-fast-threshold", "", fmt::format("1 to 255, got {}", fast_threshold));
+    throw OptionError(kOwner, "fast_threshold", fmt::format("1 to 255, got {}", fast_threshold));
   }
-  if (patch_size < 2) throw Error("--orb-patch-size", "", fmt::format("at least 2 px, got {}", patch_size));
+  if (patch_size < 2) throw OptionError(kOwner, "patch_size", fmt::format("at least 2 px, got {}", patch_size));
 }
 
 namespace {

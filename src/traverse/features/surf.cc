@@ -29,31 +29,33 @@ namespace traverse {
 // Options
 
 void SurfOptions::Bind(OptionsBinder& b) {
-  b.Add("surf-hessian-threshold", &hessian_threshold,
+  OptionsBinder::Scope scope(b, "SurfOptions");
+  b.Add("surf-hessian-threshold", &hessian_threshold, "hessian_threshold",
         "SURF: minimum scale-normalised Hessian determinant, intensities in [0, 1]");
-  b.Add("surf-octaves", &num_octaves, "SURF: octaves of box-filter sizes (1..6)");
-  b.Add("surf-layers", &num_layers, "SURF: filter sizes per octave (3..8)");
-  b.Add("surf-initial-step", &initial_step, "SURF: sampling step of the first octave [px] (1..4)");
-  b.Add("surf-max-features", &max_features, "SURF: keep the strongest this many keypoints (0 = all)");
-  b.AddFlag("surf-upright", &upright, "SURF: upright U-SURF, no orientation");
-  b.Add("surf-threads", &num_threads, "SURF: threads (<= 0: all cores)");
+  b.Add("surf-octaves", &num_octaves, "num_octaves", "SURF: octaves of box-filter sizes (1..6)");
+  b.Add("surf-layers", &num_layers, "num_layers", "SURF: filter sizes per octave (3..8)");
+  b.Add("surf-initial-step", &initial_step, "initial_step", "SURF: sampling step of the first octave [px] (1..4)");
+  b.Add("surf-max-features", &max_features, "max_features", "SURF: keep the strongest this many keypoints (0 = all)");
+  b.AddFlag("surf-upright", &upright, "upright", "SURF: upright U-SURF, no orientation");
+  b.Add("surf-threads", &num_threads, "num_threads", "SURF: threads (<= 0: all cores)");
 }
 
 void SurfOptions::Check() const {
+  constexpr const char* kOwner = "SurfOptions";
   if (!(std::isfinite(hessian_threshold) && hessian_threshold >= 0.0)) {
-    throw Error("--surf-hessian-threshold", "", fmt::format("a non-negative number, got {}", hessian_threshold));
+    throw OptionError(kOwner, "hessian_threshold", fmt::format("a non-negative number, got {}", hessian_threshold));
   }
   if (num_octaves < 1 || num_octaves > 6) {
-    throw Error("--surf-octaves", "", fmt::format("1 to 6 octaves, got {}", num_octaves));
+    throw OptionError(kOwner, "num_octaves", fmt::format("1 to 6 octaves, got {}", num_octaves));
   }
   if (num_layers < 3 || num_layers > 8) {
-    throw Error("--surf-layers", "", fmt::format("3 to 8 layers per octave, got {}", num_layers));
+    throw OptionError(kOwner, "num_layers", fmt::format("3 to 8 layers per octave, got {}", num_layers));
   }
   if (initial_step < 1 || initial_step > 4) {
-    throw Error("--surf-initial-step", "", fmt::format("a step of 1 to 4 pixels, got {}", initial_step));
+    throw OptionError(kOwner, "initial_step", fmt::format("a step of 1 to 4 pixels, got {}", initial_step));
   }
   if (max_features < 0) {
-    throw Error("--surf-max-features", "", fmt::format("a non-negative count (0 = all), got {}", max_features));
+    throw OptionError(kOwner, "max_features", fmt::format("a non-negative count (0 = all), got {}", max_features));
   }
 }
 

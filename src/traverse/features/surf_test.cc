@@ -381,11 +381,13 @@ TEST(Surf, MaskBordersAndDegenerateImages) {
 }
 
 TEST(Surf, RejectsBadOptions) {
-  EXPECT_NE(testing::ErrorMessage([] { SurfExtractor s({.hessian_threshold = -1.0}); }).find("--surf-hessian-threshold"),
-            std::string::npos);
-  EXPECT_NE(testing::ErrorMessage([] { SurfExtractor s({.num_octaves = 0}); }).find("--surf-octaves"), std::string::npos);
-  EXPECT_NE(testing::ErrorMessage([] { SurfExtractor s({.initial_step = 5}); }).find("--surf-initial-step"),
-            std::string::npos);
+  // Without a live binder the message names the struct and its field.
+  const auto message = [](const SurfOptions& options) {
+    return testing::ErrorMessage([&] { SurfExtractor s(options); });
+  };
+  EXPECT_EQ(message({.hessian_threshold = -1.0}).rfind("SurfOptions: hessian_threshold: expected", 0), 0);
+  EXPECT_EQ(message({.num_octaves = 0}).rfind("SurfOptions: num_octaves: expected", 0), 0);
+  EXPECT_EQ(message({.initial_step = 5}).rfind("SurfOptions: initial_step: expected", 0), 0);
 }
 
 // ----------------------------------------------------------------------------
