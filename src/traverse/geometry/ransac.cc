@@ -7,21 +7,22 @@
 namespace traverse {
 
 void RansacLoopOptions::Check() const {
-  if (std::isnan(inlier_threshold)) throw Error("RansacLoopOptions", "inlier_threshold", "a number, got NaN");
+  constexpr const char* kOwner = "RansacLoopOptions";
+  if (std::isnan(inlier_threshold)) throw OptionError(kOwner, "inlier_threshold", "a number, got NaN");
   if (max_iterations < 1) {
-    throw Error("RansacLoopOptions", "max_iterations", fmt::format("at least 1, got {}", max_iterations));
+    throw OptionError(kOwner, "max_iterations", fmt::format("at least 1, got {}", max_iterations));
   }
   if (min_iterations < 0 || min_iterations > max_iterations) {
-    throw Error("RansacLoopOptions", "min_iterations",
-                fmt::format("between 0 and max_iterations ({}), got {}", max_iterations, min_iterations));
+    throw OptionError(kOwner, "min_iterations",
+                      fmt::format("between 0 and max_iterations ({}), got {}", max_iterations, min_iterations));
   }
   if (!(confidence > 0.0 && confidence < 1.0)) {
-    throw Error("RansacLoopOptions", "confidence", fmt::format("a probability in (0, 1), got {}", confidence));
+    throw OptionError(kOwner, "confidence", fmt::format("a probability in (0, 1), got {}", confidence));
   }
-  if (min_inliers < 0) throw Error("RansacLoopOptions", "min_inliers", fmt::format("at least 0, got {}", min_inliers));
+  if (min_inliers < 0) throw OptionError(kOwner, "min_inliers", fmt::format("at least 0, got {}", min_inliers));
   if (local_optimization_rounds < 0) {
-    throw Error("RansacLoopOptions", "local_optimization_rounds",
-                fmt::format("at least 0, got {}", local_optimization_rounds));
+    throw OptionError(kOwner, "local_optimization_rounds",
+                      fmt::format("at least 0, got {}", local_optimization_rounds));
   }
 }
 

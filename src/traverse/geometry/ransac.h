@@ -134,7 +134,7 @@ struct RansacLoopOptions {
   int local_optimization_rounds = 4;
   uint64_t random_seed = 0;
 
-  void Check() const;  // throws Error naming the field
+  void Check() const;  // throws OptionError("RansacLoopOptions", field, ...)
 };
 
 enum class RansacLoopStatus {

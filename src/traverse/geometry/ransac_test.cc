@@ -13,6 +13,7 @@
 #include <set>
 #include <vector>
 
+#include "test_support.h"
 #include "traverse/util/error.h"
 
 namespace traverse {
@@ -333,12 +334,20 @@ TEST(RansacLoop, InvalidOptionsThrow) {
     edit(options);
     RansacLoop(LineEstimator{d.points}, options);
   };
-  EXPECT_THROW(run([](RansacLoopOptions& o) { o.max_iterations = 0; }), Error);
-  EXPECT_THROW(run([](RansacLoopOptions& o) { o.min_iterations = 2000; }), Error);
-  EXPECT_THROW(run([](RansacLoopOptions& o) { o.confidence = 1.0; }), Error);
-  EXPECT_THROW(run([](RansacLoopOptions& o) { o.inlier_threshold = std::nan(""); }), Error);
-  EXPECT_THROW(run([](RansacLoopOptions& o) { o.min_inliers = -1; }), Error);
-  EXPECT_THROW(run([](RansacLoopOptions& o) { o.local_optimization_rounds = -1; }), Error);
+  // Each names its field (OptionError).
+  using testing::OptionErrorField;
+  EXPECT_EQ(OptionErrorField([&] { run([](RansacLoopOptions& o) { o.max_iterations = 0; }); }),
+            "RansacLoopOptions.max_iterations");
+  EXPECT_EQ(OptionErrorField([&] { run([](RansacLoopOptions& o) { o.min_iterations = 2000; }); }),
+            "RansacLoopOptions.min_iterations");
+  EXPECT_EQ(OptionErrorField([&] { run([](RansacLoopOptions& o) { o.confidence = 1.0; }); }),
+            "RansacLoopOptions.confidence");
+  EXPECT_EQ(OptionErrorField([&] { run([](RansacLoopOptions& o) { o.inlier_threshold = std::nan(""); }); }),
+            "RansacLoopOptions.inlier_threshold");
+  EXPECT_EQ(OptionErrorField([&] { run([](RansacLoopOptions& o) { o.min_inliers = -1; }); }),
+            "RansacLoopOptions.min_inliers");
+  EXPECT_EQ(OptionErrorField([&] { run([](RansacLoopOptions& o) { o.local_optimization_rounds = -1; }); }),
+            "RansacLoopOptions.local_optimization_rounds");
 }
 
 TEST(RansacSampling, DistinctIndicesInRangeAndAFixedSequence) {
