@@ -226,10 +226,51 @@ TEST_F(CliOdometry, BadInputIsOneLineAndExitTwo) {
   {  // Unknown method and detector.
     const auto r = RunCli({"odometry", Sim().string(), "--method", "lidar", "--out", (dir_->path() / "ws-bad3").string()});
     EXPECT_EQ(r.exit_code, 2);
-    EXPECT_NE(r.err.find("--method"), std::string::npos) << r.err;
+    EXPECT_EQ(testing::CountLines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find("--method: expected one of stereo, mono, deadreckoning, got 'lidar'"), std::string::npos)
+        << r.err;
     const auto f = RunCli({"odometry", Sim().string(), "--features", "akaze", "--out", (dir_->path() / "ws-bad4").string()});
     EXPECT_EQ(f.exit_code, 2);
-    EXPECT_NE(f.err.find("--features"), std::string::npos) << f.err;
+    EXPECT_EQ(testing::CountLines(f.err), 1) << f.err;
+    EXPECT_NE(f.err.find("--features: expected one of usurf, surf, sift, orb, got 'akaze'"), std::string::npos)
+        << f.err;
+  }
+}
+
+// A value out of range is one line naming the flag as the user typed it,
+// whichever options struct checks it (the field-named checks of features,
+// stereo VO, RANSAC, refinement, motion and the run itself); nothing is written.
+TEST_F(CliOdometry, OutOfRangeOptionsNameTheirFlag) {
+  struct Case {
+    std::vector<std::string> flags;
+    std::string expected;  // the start of the message after "traverse odometry: error: "
+  };
+  const std::vector<Case> cases = {
+      {{"--max-frames", "-2"}, "--max-frames: expected a count >= 0, got -2"},
+      {{"--stereo-matching", "sgm"}, "--stereo-matching: expected one of correlation, descriptor"},
+      {{"--surf-octaves", "9"}, "--surf-octaves: expected 1 to 6 octaves, got 9"},
+      {{"--features", "sift", "--sift-edge-threshold", "0.5"}, "--sift-edge-threshold: expected a ratio above 1"},
+      {{"--features", "orb", "--orb-scale-factor", "1"}, "--orb-scale-factor: expected a ratio above 1"},
+      {{"--match-ratio", "1.5"}, "--match-ratio: expected a ratio in (0, 1]"},
+      {{"--stereo-ratio", "0"}, "--stereo-ratio: expected a ratio in (0, 1]"},
+      {{"--bucket-features", "0"}, "--bucket-features: expected at least 1"},
+      {{"--prior-radius", "0"}, "--prior-radius: expected a positive radius [px]"},
+      {{"--ransac-confidence", "1"}, "--ransac-confidence: expected a probability in (0, 1)"},
+      {{"--ransac-max-iterations", "10"}, "--ransac-min-iterations: expected between 0 and max_iterations (10)"},
+      {{"--ransac-inlier-probability", "0"}, "--ransac-inlier-probability: expected a probability in (0, 1)"},
+      {{"--ml-max-iterations", "0"}, "--ml-max-iterations: expected at least 1"},
+      {{"--min-inliers", "2"}, "--min-inliers: expected at least 3"},
+  };
+  int k = 0;
+  for (const Case& c : cases) {
+    const fs::path ws = dir_->path() / ("ws-range" + std::to_string(k++));
+    std::vector<std::string> args = {"odometry", Sim().string(), "--out", ws.string(), "--quiet"};
+    args.insert(args.end(), c.flags.begin(), c.flags.end());
+    const auto r = RunCli(args);
+    EXPECT_EQ(r.exit_code, 2) << c.expected << ": " << r.err;
+    EXPECT_EQ(testing::CountLines(r.err), 1) << r.err;
+    EXPECT_EQ(r.err.rfind("traverse odometry: error: " + c.expected, 0), 0u) << r.err;
+    EXPECT_FALSE(fs::exists(ws / "trajectory.tum")) << c.expected;
   }
 }
 

@@ -68,7 +68,7 @@ int RunDemo(int argc, char** argv) {
     WriteTumTrajectory(ws / "trajectory.tum", vo.trajectory);
     WriteJsonFile(ws / "odometry.json", vo.ToJson());
     OdometryRunOptions dr_options;
-    dr_options.method = "deadreckoning";
+    dr_options.method = OdometryMethod::kDeadReckoning;
     const OdometryReport dr = RunOdometry(dataset, dr_options);
     WriteTumTrajectory(ws / "deadreckoning.tum", dr.trajectory);
 

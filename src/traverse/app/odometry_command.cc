@@ -41,7 +41,9 @@ int RunOdometry(int argc, char** argv) {
     options.Check();
     OdometryReport report;
     if (LooksLikeDevonSequence(dataset_dir)) {
-      if (options.method != "stereo") throw Error(dataset_dir, "--method", "stereo (the match files have no wheels)");
+      if (options.method != OdometryMethod::kStereo) {
+        throw Error(dataset_dir, "--method", "stereo (the match files have no wheels)");
+      }
       const DevonSequence seq = ReadDevonSequence(dataset_dir);
       OpenWorkspace(out_dir, argc, argv);
       spdlog::info("Devon Island matches: {} frames, {} steps", seq.frames.size(), seq.steps.size());

@@ -19,6 +19,7 @@ traverse_module(odometry
     mono_vo_test.cc
     motion_estimation_test.cc
     stereo_vo_test.cc
+    vo_runner_test.cc
   TEST_DEPS
     traverse_sim
 )

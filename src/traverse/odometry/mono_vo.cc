@@ -154,9 +154,13 @@ CameraPlane PlaneFromChessboard(const cv::Mat& image, const PinholeCamera& camer
                                 double square_m, const std::string& source) {
   if (image.empty()) throw Error(source, "", "a readable image of the ground target");
   if (inner_cols < 2 || inner_rows < 2) {
-    throw Error("--target-corners", "", fmt::format("at least 2x2 inner corners, got {}x{}", inner_cols, inner_rows));
+    throw OptionError("OdometryRunOptions", {"target_cols", "target_rows"},
+                      fmt::format("at least 2x2 inner corners, got {}x{}", inner_cols, inner_rows));
   }
-  if (!(square_m > 0.0)) throw Error("--target-square", "", fmt::format("a positive square size [m], got {}", square_m));
+  if (!(square_m > 0.0)) {
+    throw OptionError("OdometryRunOptions", "target_square_m",
+                      fmt::format("a positive square size [m], got {}", square_m));
+  }
   cv::Mat grey = image;
   if (grey.channels() == 3) cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
   std::vector<cv::Point2f> corners;

@@ -96,7 +96,8 @@ CameraPlane PlaneFromRover(const Rigid3d& rover_from_camera, double ground_heigh
 
 // The plane of a chessboard lying on the ground, from its inner corners
 // found in `image` (OpenCV findChessboardCorners + cornerSubPix + solvePnP).
-// Throws Error(source, ...) when the board is not found.
+// Throws Error(source, ...) when the board is not found, OptionError
+// ("OdometryRunOptions", target_cols/target_rows/target_square_m) for a bad board size.
 CameraPlane PlaneFromChessboard(const cv::Mat& image, const PinholeCamera& camera, int inner_cols, int inner_rows,
                                 double square_m, const std::string& source);
 

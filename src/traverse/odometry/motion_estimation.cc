@@ -265,33 +265,39 @@ double ChiSquareQuantile(double p, int dof) {
 // ---------------------------------------------------------------------------
 
 void RansacOptions::Check() const {
-  if (max_iterations < 1) throw Error("--ransac-max-iterations", "", fmt::format("at least 1, got {}", max_iterations));
+  constexpr const char* kOwner = "RansacOptions";
+  if (max_iterations < 1) {
+    throw OptionError(kOwner, "max_iterations", fmt::format("at least 1, got {}", max_iterations));
+  }
   if (min_iterations < 0 || min_iterations > max_iterations) {
-    throw Error("--ransac-min-iterations", "",
-                fmt::format("between 0 and --ransac-max-iterations ({}), got {}", max_iterations, min_iterations));
+    throw OptionError(kOwner, "min_iterations",
+                      fmt::format("between 0 and max_iterations ({}), got {}", max_iterations, min_iterations));
   }
   if (!(confidence > 0.0 && confidence < 1.0)) {
-    throw Error("--ransac-confidence", "", fmt::format("a probability in (0, 1), got {}", confidence));
+    throw OptionError(kOwner, "confidence", fmt::format("a probability in (0, 1), got {}", confidence));
   }
   if (!(inlier_probability > 0.0 && inlier_probability < 1.0)) {
-    throw Error("--ransac-inlier-probability", "", fmt::format("a probability in (0, 1), got {}", inlier_probability));
+    throw OptionError(kOwner, "inlier_probability", fmt::format("a probability in (0, 1), got {}", inlier_probability));
   }
   if (!(std::isfinite(min_sample_separation_m) && min_sample_separation_m >= 0.0)) {
-    throw Error("RansacOptions", "min_sample_separation_m",
-                fmt::format("a finite distance >= 0 in metres, got {}", min_sample_separation_m));
+    throw OptionError(kOwner, "min_sample_separation_m",
+                      fmt::format("a finite distance >= 0 in metres, got {}", min_sample_separation_m));
   }
   if (!(min_sample_aspect >= 0.0 && min_sample_aspect < 0.866)) {
-    throw Error("RansacOptions", "min_sample_aspect", fmt::format("a ratio in [0, 0.866), got {}", min_sample_aspect));
+    throw OptionError(kOwner, "min_sample_aspect", fmt::format("a ratio in [0, 0.866), got {}", min_sample_aspect));
   }
 }
 
 void RansacOptions::Bind(OptionsBinder& b) {
-  b.Add("ransac-max-iterations", &max_iterations, "VO RANSAC: most samples drawn");
-  b.Add("ransac-min-iterations", &min_iterations, "VO RANSAC: fewest samples drawn before adaptive stopping");
-  b.Add("ransac-confidence", &confidence, "VO RANSAC: stop once an all-inlier sample was drawn with this probability");
-  b.Add("ransac-inlier-probability", &inlier_probability,
+  OptionsBinder::Scope scope(b, "RansacOptions");
+  b.Add("ransac-max-iterations", &max_iterations, "max_iterations", "VO RANSAC: most samples drawn");
+  b.Add("ransac-min-iterations", &min_iterations, "min_iterations",
+        "VO RANSAC: fewest samples drawn before adaptive stopping");
+  b.Add("ransac-confidence", &confidence, "confidence",
+        "VO RANSAC: stop once an all-inlier sample was drawn with this probability");
+  b.Add("ransac-inlier-probability", &inlier_probability, "inlier_probability",
         "VO RANSAC: a true match passes the Mahalanobis inlier gate with this probability");
-  b.Add("ransac-seed", &random_seed, "VO RANSAC: random seed");
+  b.Add("ransac-seed", &random_seed, "random_seed", "VO RANSAC: random seed");
 }
 
 namespace {
@@ -438,14 +444,19 @@ RansacReport RansacRigidMotion(std::span<const Eigen::Vector3d> p1, std::span<co
 // ---------------------------------------------------------------------------
 
 void MlRefinementOptions::Check() const {
-  if (max_iterations < 1) throw Error("--ml-max-iterations", "", fmt::format("at least 1, got {}", max_iterations));
+  if (max_iterations < 1) {
+    throw OptionError("MlRefinementOptions", "max_iterations", fmt::format("at least 1, got {}", max_iterations));
+  }
   if (!(std::isfinite(step_tolerance) && step_tolerance > 0.0)) {
-    throw Error("MlRefinementOptions", "step_tolerance", fmt::format("a positive number, got {}", step_tolerance));
+    throw OptionError("MlRefinementOptions", "step_tolerance",
+                      fmt::format("a positive number, got {}", step_tolerance));
   }
 }
 
 void MlRefinementOptions::Bind(OptionsBinder& b) {
-  b.Add("ml-max-iterations", &max_iterations, "VO maximum-likelihood refinement: most Gauss-Newton iterations");
+  OptionsBinder::Scope scope(b, "MlRefinementOptions");
+  b.Add("ml-max-iterations", &max_iterations, "max_iterations",
+        "VO maximum-likelihood refinement: most Gauss-Newton iterations");
 }
 
 double MotionCost(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matrix3d> c1,
@@ -550,16 +561,20 @@ MlRefinementReport RefineMotionMaximumLikelihood(std::span<const Eigen::Vector3d
 void StereoMotionOptions::Check() const {
   ransac.Check();
   refinement.Check();
-  if (min_inliers < 3) throw Error("--min-inliers", "", fmt::format("at least 3, got {}", min_inliers));
+  if (min_inliers < 3) {
+    throw OptionError("StereoMotionOptions", "min_inliers", fmt::format("at least 3, got {}", min_inliers));
+  }
   if (max_refinement_rounds < 1) {
-    throw Error("StereoMotionOptions", "max_refinement_rounds", fmt::format("at least 1, got {}", max_refinement_rounds));
+    throw OptionError("StereoMotionOptions", "max_refinement_rounds",
+                      fmt::format("at least 1, got {}", max_refinement_rounds));
   }
 }
 
 void StereoMotionOptions::Bind(OptionsBinder& b) {
+  OptionsBinder::Scope scope(b, "StereoMotionOptions");
   ransac.Bind(b);
   refinement.Bind(b);
-  b.Add("min-inliers", &min_inliers, "VO: fewest inliers for a step's motion to count as found");
+  b.Add("min-inliers", &min_inliers, "min_inliers", "VO: fewest inliers for a step's motion to count as found");
 }
 
 namespace {
@@ -675,9 +690,10 @@ void StereoStepOptions::Check() const {
 }
 
 void StereoStepOptions::Bind(OptionsBinder& b) {
+  OptionsBinder::Scope scope(b, "StereoStepOptions");
   triangulation.Bind(b);
   motion.Bind(b);
-  b.Add("fused-covariances", &fused_covariances,
+  b.Add("fused-covariances", &fused_covariances, "fused_covariances",
         "re-weight each point by its covariance at the fused estimate of its position, then refine again");
 }
 

@@ -167,7 +167,7 @@ struct RansacOptions {
   bool local_optimization = true;
   uint64_t random_seed = 0;
 
-  void Check() const;  // throws Error naming the option
+  void Check() const;  // throws OptionError("RansacOptions", field, ...)
   // --ransac-max-iterations, --ransac-min-iterations, --ransac-confidence,
   // --ransac-inlier-probability, --ransac-seed.
   void Bind(OptionsBinder& binder);

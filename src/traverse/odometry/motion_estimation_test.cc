@@ -552,16 +552,19 @@ TEST(EstimateStereoMotion, OptionsCheckNamesTheOption) {
   StereoMotionOptions o;
   o.Check();
   o.ransac.confidence = 1.0;
-  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("--ransac-confidence"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("RansacOptions: confidence: expected"), std::string::npos);
   o = StereoMotionOptions();
   o.ransac.inlier_probability = 0.0;
-  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("--ransac-inlier-probability"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("RansacOptions: inlier_probability: expected"),
+            std::string::npos);
   o = StereoMotionOptions();
   o.min_inliers = 2;
-  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("--min-inliers"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("StereoMotionOptions: min_inliers: expected"),
+            std::string::npos);
   o = StereoMotionOptions();
   o.refinement.max_iterations = 0;
-  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("--ml-max-iterations"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("MlRefinementOptions: max_iterations: expected"),
+            std::string::npos);
 }
 
 TEST(StereoStepOptions, BindParsesTheCommandLine) {
@@ -580,6 +583,12 @@ TEST(StereoStepOptions, BindParsesTheCommandLine) {
   EXPECT_EQ(options.motion.min_inliers, 12);
   EXPECT_EQ(options.motion.refinement.max_iterations, 5);
   EXPECT_EQ(binder.Settings()["pixel-sigma"], 0.3);
+  // While the binder lives, a field's error names its flag.
+  options.motion.ransac.confidence = 2.0;
+  EXPECT_EQ(testing::ErrorMessage([&] { options.Check(); }).rfind("--ransac-confidence: expected", 0), 0u);
+  options.motion.ransac.confidence = 0.99;
+  options.motion.refinement.max_iterations = 0;
+  EXPECT_EQ(testing::ErrorMessage([&] { options.Check(); }).rfind("--ml-max-iterations: expected", 0), 0u);
 }
 
 // ---------------------------------------------------------------------------

@@ -32,12 +32,17 @@
 #include "traverse/odometry/mono_vo.h"
 #include "traverse/odometry/motion_estimation.h"
 #include "traverse/odometry/stereo_vo.h"
+#include "traverse/util/options.h"
 
 namespace traverse {
 
 enum class OdometryMethod { kStereo, kMono, kDeadReckoning };
 // "stereo", "mono", "deadreckoning": the --method names.
 std::string_view MethodName(OdometryMethod method);
+// The same names, for binding --method (OptionsBinder::AddEnum).
+inline const EnumNames<OdometryMethod> kOdometryMethodNames = {{"stereo", OdometryMethod::kStereo},
+                                                               {"mono", OdometryMethod::kMono},
+                                                               {"deadreckoning", OdometryMethod::kDeadReckoning}};
 
 // How one frame's pose was obtained.
 enum class FrameStatus {

@@ -18,56 +18,79 @@ namespace {
 }  // namespace
 
 void StereoVoOptions::Bind(OptionsBinder& b) {
-  b.Add("features", &detector, "VO: feature detector and descriptor (usurf: upright SURF, surf, sift, orb)");
+  OptionsBinder::Scope scope(b, "StereoVoOptions");
+  b.AddEnum("features", &detector, "detector", kFeatureDetectorNames,
+            "VO: feature detector and descriptor (usurf: upright SURF, surf, sift, orb)");
   features.Bind(b);
-  b.Add("bucket-size", &bucketing.cell_width, "VO: feature bucketing cell size [px] (square cells)");
-  b.Add("bucket-features", &bucketing.max_per_cell, "VO: strongest features kept per bucket");
-  b.Add("stereo-matching", &stereo_matching,
-        "VO: how left features are found in the right image (correlation: ZNCC along the row with sub-pixel "
-        "refinement; descriptor: right-image features matched within the epipolar band)");
+  {
+    OptionsBinder::Scope bucketing_scope(b, "BucketingOptions");
+    b.Add("bucket-size", &bucketing.cell_width, "cell_width", "VO: feature bucketing cell size [px] (square cells)");
+    b.Add("bucket-features", &bucketing.max_per_cell, "max_per_cell", "VO: strongest features kept per bucket");
+  }
+  b.AddEnum("stereo-matching", &stereo_matching, "stereo_matching", kStereoMatchingNames,
+            "VO: how left features are found in the right image (correlation: ZNCC along the row with sub-pixel "
+            "refinement; descriptor: right-image features matched within the epipolar band)");
   correlation.Bind(b);
-  b.Add("stereo-band", &stereo_max_row_difference_px, "VO descriptor stereo: epipolar band half-height [px]");
-  b.Add("stereo-ratio", &stereo_descriptor_match.max_ratio, "VO descriptor stereo: ratio test");
+  b.Add("stereo-band", &stereo_max_row_difference_px, "stereo_max_row_difference_px",
+        "VO descriptor stereo: epipolar band half-height [px]");
+  {
+    OptionsBinder::Scope match_scope(b, "MatchOptions");
+    b.Add("stereo-ratio", &stereo_descriptor_match.max_ratio, "max_ratio", "VO descriptor stereo: ratio test");
+  }
   temporal_match.Bind(b);
-  b.Add("prior-radius", &prior_radius_px, "VO: temporal search radius around the motion prior's prediction [px]");
-  b.Add("refine-temporal", &refine_temporal, "VO: refine temporal matches by tracking the reference patch (LK)");
-  b.Add("refine-window", &refine_window_px, "VO: Lucas-Kanade window side for refinement and tracking [px], odd");
-  b.Add("track", &track_with_prior, "VO: also track every reference point from the motion prior's prediction (LK)");
-  b.Add("track-max-fb-error", &track_max_fb_error_px, "VO: forward-backward tracking tolerance [px]");
+  b.Add("prior-radius", &prior_radius_px, "prior_radius_px",
+        "VO: temporal search radius around the motion prior's prediction [px]");
+  b.Add("refine-temporal", &refine_temporal, "refine_temporal",
+        "VO: refine temporal matches by tracking the reference patch (LK)");
+  b.Add("refine-window", &refine_window_px, "refine_window_px",
+        "VO: Lucas-Kanade window side for refinement and tracking [px], odd");
+  b.Add("track", &track_with_prior, "track_with_prior",
+        "VO: also track every reference point from the motion prior's prediction (LK)");
+  b.Add("track-max-fb-error", &track_max_fb_error_px, "track_max_fb_error_px",
+        "VO: forward-backward tracking tolerance [px]");
   step.Bind(b);
-  b.Add("min-image-stddev", &min_image_stddev, "VO: frames with a smaller grey-level spread are black [DN]");
+  b.Add("min-image-stddev", &min_image_stddev, "min_image_stddev",
+        "VO: frames with a smaller grey-level spread are black [DN]");
 }
 
 void StereoVoOptions::Check() const {
-  if (detector != "usurf" && detector != "surf" && detector != "sift" && detector != "orb") {
-    throw Error("--features", "", fmt::format("one of usurf, surf, sift, orb, got '{}'", detector));
+  constexpr const char* kOwner = "StereoVoOptions";
+  if (!HasEnumName(detector, kFeatureDetectorNames)) {
+    throw OptionError(kOwner, "detector",
+                      fmt::format("one of {}, got {}", EnumChoices(kFeatureDetectorNames),
+                                  EnumName(detector, kFeatureDetectorNames)));
   }
   features.Check();
   // The cell is square (--bucket-size sets its width; the height follows).
   BucketingOptions square = bucketing;
   square.cell_height = square.cell_width;
   square.Check();
-  if (stereo_matching != "correlation" && stereo_matching != "descriptor") {
-    throw Error("--stereo-matching", "", fmt::format("correlation or descriptor, got '{}'", stereo_matching));
+  if (!HasEnumName(stereo_matching, kStereoMatchingNames)) {
+    throw OptionError(
+        kOwner, "stereo_matching",
+        fmt::format("correlation or descriptor, got {}", EnumName(stereo_matching, kStereoMatchingNames)));
   }
   correlation.Check();
   if (!(stereo_max_row_difference_px >= 0.0f)) {
-    throw Error("--stereo-band", "", fmt::format("a non-negative band [px], got {}", stereo_max_row_difference_px));
+    throw OptionError(kOwner, "stereo_max_row_difference_px",
+                      fmt::format("a non-negative band [px], got {}", stereo_max_row_difference_px));
   }
   stereo_descriptor_match.Check();
   temporal_match.Check();
   if (!(prior_radius_px > 0.0f)) {
-    throw Error("--prior-radius", "", fmt::format("a positive radius [px], got {}", prior_radius_px));
+    throw OptionError(kOwner, "prior_radius_px", fmt::format("a positive radius [px], got {}", prior_radius_px));
   }
   if (refine_window_px < 3 || refine_window_px % 2 == 0) {
-    throw Error("--refine-window", "", fmt::format("an odd window side >= 3 [px], got {}", refine_window_px));
+    throw OptionError(kOwner, "refine_window_px",
+                      fmt::format("an odd window side >= 3 [px], got {}", refine_window_px));
   }
   if (!(track_max_fb_error_px > 0.0f)) {
-    throw Error("--track-max-fb-error", "", fmt::format("a positive tolerance [px], got {}", track_max_fb_error_px));
+    throw OptionError(kOwner, "track_max_fb_error_px",
+                      fmt::format("a positive tolerance [px], got {}", track_max_fb_error_px));
   }
   step.Check();
   if (!(min_image_stddev >= 0.0)) {
-    throw Error("--min-image-stddev", "", fmt::format("a non-negative spread [DN], got {}", min_image_stddev));
+    throw OptionError(kOwner, "min_image_stddev", fmt::format("a non-negative spread [DN], got {}", min_image_stddev));
   }
 }
 
@@ -105,7 +128,7 @@ StereoVisualOdometry::StereoVisualOdometry(const RectifiedGeometry& geometry, co
                 fmt::format("a rectified rig with positive focal lengths and baseline, got f = {} px, b = {} m",
                             geometry_.fx_px, geometry_.baseline_m));
   }
-  extractor_ = MakeFeatureExtractor(options_.detector, options_.features);
+  extractor_ = MakeFeatureExtractor(EnumName(options_.detector, kFeatureDetectorNames), options_.features);
   track_options_ = {.window_px = options_.refine_window_px,
                     .levels = options_.track_levels,
                     .backward_levels = 1,
@@ -221,7 +244,7 @@ Features StereoVisualOdometry::DetectBucketed(const cv::Mat& left) const {
 void StereoVisualOdometry::MatchInRight(const Features& candidates, const cv::Mat& left, const cv::Mat& right,
                                         FrameData* frame) const {
   std::vector<int> selected;
-  if (options_.stereo_matching == "correlation") {
+  if (options_.stereo_matching == StereoMatching::kCorrelation) {
     std::vector<Eigen::Vector2d> points;
     points.reserve(candidates.keypoints.size());
     for (const Keypoint& k : candidates.keypoints) points.emplace_back(k.pt.x, k.pt.y);

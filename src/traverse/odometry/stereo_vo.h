@@ -9,7 +9,7 @@
 //   2. stereo: each feature found in the right image along its epipolar row
 //      (ZNCC search over the disparity range, left-right check, sub-pixel
 //      refinement; stereo/sparse_stereo.h), or by descriptor matching within
-//      the epipolar band (`stereo_matching = "descriptor"`);
+//      the epipolar band (`stereo_matching = StereoMatching::kDescriptor`);
 //   3. temporal: the previous frame's stereo features matched to the
 //      current ones by descriptor (ratio test, mutual check), within a radius
 //      of where the motion prior puts them when one is given; each match
@@ -57,18 +57,30 @@
 #include "traverse/odometry/motion_estimation.h"
 #include "traverse/stereo/sparse_stereo.h"
 #include "traverse/stereo/triangulation.h"
+#include "traverse/util/options.h"
 
 namespace traverse {
 
-class OptionsBinder;
+// The feature detector and descriptor; kFeatureDetectorNames gives each
+// its --features name, which is also MakeFeatureExtractor's name for it.
+enum class FeatureDetector { kUprightSurf, kSurf, kSift, kOrb };
+inline const EnumNames<FeatureDetector> kFeatureDetectorNames = {{"usurf", FeatureDetector::kUprightSurf},
+                                                                 {"surf", FeatureDetector::kSurf},
+                                                                 {"sift", FeatureDetector::kSift},
+                                                                 {"orb", FeatureDetector::kOrb}};
+
+// How left features are found in the right image.
+enum class StereoMatching { kCorrelation, kDescriptor };
+inline const EnumNames<StereoMatching> kStereoMatchingNames = {{"correlation", StereoMatching::kCorrelation},
+                                                               {"descriptor", StereoMatching::kDescriptor}};
 
 struct StereoVoOptions {
   // usurf: upright SURF, the default; a rover's camera rolls little between
   // frames, and skipping the orientation saves about 3 ms per frame.
-  std::string detector = "usurf";          // usurf | surf | sift | orb
+  FeatureDetector detector = FeatureDetector::kUprightSurf;  // usurf | surf | sift | orb
   FeatureOptions features;                 // per-detector settings
   BucketingOptions bucketing{.cell_width = 48, .cell_height = 48, .max_per_cell = 6};
-  std::string stereo_matching = "correlation";  // correlation | descriptor
+  StereoMatching stereo_matching = StereoMatching::kCorrelation;  // correlation | descriptor
   // For stereo_matching = correlation: 7 × 7 windows with the disparity's
   // row gradient estimated. The window's mean surface stands for its centre;
   // on rough ground that offset grows with the window, and it changes
@@ -112,7 +124,7 @@ struct StereoVoOptions {
   double duplicate_frame_mad = 0.05;
 
   void Bind(OptionsBinder& binder);
-  void Check() const;  // throws Error naming the option
+  void Check() const;  // throws OptionError("StereoVoOptions", field, ...)
 };
 
 // What one call to Process() did.

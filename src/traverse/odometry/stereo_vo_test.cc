@@ -14,6 +14,7 @@
 #include "traverse/sim/render.h"
 #include "traverse/sim/terrain.h"
 #include "traverse/util/error.h"
+#include "traverse/util/options.h"
 
 namespace traverse {
 namespace {
@@ -101,8 +102,8 @@ void ExpectMotionNear(const Rigid3d& est, const Rigid3d& gt, double metres, doub
 }
 
 TEST_F(RenderedSteps, EveryDetectorRecoversTheRenderedMotion) {
-  for (const std::string detector : {"usurf", "surf", "sift", "orb"}) {
-    SCOPED_TRACE(detector);
+  for (const auto& [name, detector] : kFeatureDetectorNames) {
+    SCOPED_TRACE(name);
     StereoVoOptions options;
     options.detector = detector;
     StereoVisualOdometry vo(Geometry(), options);
@@ -130,7 +131,7 @@ TEST_F(RenderedSteps, EveryDetectorRecoversTheRenderedMotion) {
 
 TEST_F(RenderedSteps, DescriptorStereoMatchingAndAMotionPriorAgree) {
   StereoVoOptions options;
-  options.stereo_matching = "descriptor";
+  options.stereo_matching = StereoMatching::kDescriptor;
   StereoVisualOdometry vo(Geometry(), options);
   vo.Process(0, (*images_)[0].left, (*images_)[0].right);
   // A prior 3 cm and 1° off the truth: the 40 px window still holds the match.
@@ -186,14 +187,28 @@ TEST_F(RenderedSteps, BlackAndDuplicatedFramesFailAndKeepTheReference) {
 
 TEST(StereoVoOptions, BadOptionsAndCalibrationAreRefusedByName) {
   StereoVoOptions o;
-  o.detector = "harris";
-  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("--features"), std::string::npos);
+  o.detector = static_cast<FeatureDetector>(7);
+  EXPECT_EQ(testing::ErrorMessage([&] { o.Check(); }).rfind("StereoVoOptions: detector: expected", 0), 0u);
   o = {};
-  o.stereo_matching = "sgm";
-  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("--stereo-matching"), std::string::npos);
+  o.stereo_matching = static_cast<StereoMatching>(7);
+  EXPECT_EQ(testing::ErrorMessage([&] { o.Check(); }).rfind("StereoVoOptions: stereo_matching: expected", 0), 0u);
   o = {};
   o.track_max_fb_error_px = 0.0f;
-  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("--track-max-fb-error"), std::string::npos);
+  EXPECT_EQ(testing::ErrorMessage([&] { o.Check(); }).rfind("StereoVoOptions: track_max_fb_error_px: expected", 0), 0u);
+  {
+    // While a binder lives, the same errors name the flags.
+    CLI::App app;
+    OptionsBinder binder(&app);
+    StereoVoOptions bound;
+    bound.Bind(binder);
+    const char* argv[] = {"traverse", "--features", "SIFT", "--stereo-matching", "descriptor", "--prior-radius", "0"};
+    app.parse(static_cast<int>(std::size(argv)), argv);
+    EXPECT_EQ(bound.detector, FeatureDetector::kSift);
+    EXPECT_EQ(bound.stereo_matching, StereoMatching::kDescriptor);
+    EXPECT_EQ(binder.Settings()["features"], "sift");
+    EXPECT_EQ(binder.Settings()["stereo-matching"], "descriptor");
+    EXPECT_EQ(testing::ErrorMessage([&] { bound.Check(); }).rfind("--prior-radius: expected", 0), 0u);
+  }
   o = {};
   o.track_levels = -1;  // not a command-line option: named by the tracker's options
   EXPECT_NE(testing::ErrorMessage([&] { StereoVisualOdometry(Geometry(), o); }).find("levels"), std::string::npos);

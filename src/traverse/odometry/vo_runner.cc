@@ -18,13 +18,6 @@
 namespace traverse {
 namespace {
 
-OdometryMethod ParseMethod(const std::string& name) {
-  if (name == "stereo") return OdometryMethod::kStereo;
-  if (name == "mono") return OdometryMethod::kMono;
-  if (name == "deadreckoning") return OdometryMethod::kDeadReckoning;
-  throw Error("--method", "", fmt::format("stereo, mono or deadreckoning, got '{}'", name));
-}
-
 // Errors against the dataset's ground truth, when it has one.
 void EvaluateAgainstGroundTruth(const Dataset& ds, OdometryReport* report) {
   if (!ds.groundtruth || report->trajectory.size() < 2) return;
@@ -251,17 +244,19 @@ void RunStereo(const Dataset& ds, int n, const OdometryRunOptions& options, cons
   const StereoImageSource source(ds);
   CheckImagesExist(ds, n, true);
   spdlog::info("stereo odometry on '{}': {} frames, {} features, f = {:.1f} px, b = {:.3f} m", ds.name, n,
-               options.stereo.detector, source.geometry().fx_px, source.geometry().baseline_m);
+               EnumName(options.stereo.detector, kFeatureDetectorNames), source.geometry().fx_px,
+               source.geometry().baseline_m);
   const DatasetCamera& left_camera = ds.Camera(ds.stereo->left);
   const bool use_dr = dr.has_value() && options.dead_reckoning_prior;
   StereoVisualOdometry vo(source.geometry(), options.stereo);
   const Rigid3d left_from_rect = source.left_from_rect();
-  report->settings.stereo = StereoRunSettings{.features = options.stereo.detector,
-                                              .stereo_matching = options.stereo.stereo_matching,
-                                              .rectified_input = source.rectified_input(),
-                                              .focal_px = source.geometry().fx_px,
-                                              .baseline_m = source.geometry().baseline_m,
-                                              .prior = use_dr ? "deadreckoning" : "constant-velocity"};
+  report->settings.stereo =
+      StereoRunSettings{.features = EnumName(options.stereo.detector, kFeatureDetectorNames),
+                        .stereo_matching = EnumName(options.stereo.stereo_matching, kStereoMatchingNames),
+                        .rectified_input = source.rectified_input(),
+                        .focal_px = source.geometry().fx_px,
+                        .baseline_m = source.geometry().baseline_m,
+                        .prior = use_dr ? "deadreckoning" : "constant-velocity"};
   CameraMethod method;
   method.rover_from_camera = [&](const Frame& f) { return ds.RoverFromCamera(left_camera, f) * left_from_rect; };
   method.reference_id = [&] { return vo.reference_id(); };
@@ -281,26 +276,32 @@ void RunStereo(const Dataset& ds, int n, const OdometryRunOptions& options, cons
 }  // namespace
 
 void OdometryRunOptions::Bind(OptionsBinder& b) {
-  b.Add("method", &method, "odometry method: stereo, mono, deadreckoning");
+  OptionsBinder::Scope scope(b, "OdometryRunOptions");
+  b.AddEnum("method", &method, "method", kOdometryMethodNames, "odometry method: stereo, mono, deadreckoning");
   stereo.Bind(b);
   mono.Bind(b);
-  b.Add("ground-height", &ground_height_m, "mono: height of the flat ground in the rover frame [m]");
-  b.Add("ground-target", &ground_target,
+  b.Add("ground-height", &ground_height_m, "ground_height_m", "mono: height of the flat ground in the rover frame [m]");
+  b.Add("ground-target", &ground_target, "ground_target",
         "mono: image of a chessboard lying on the ground, seen by the camera at the first frame: the plane's pose");
-  b.Add("target-cols", &target_cols, "mono: inner corners of the ground chessboard per row");
-  b.Add("target-rows", &target_rows, "mono: inner corners of the ground chessboard per column");
-  b.Add("target-square", &target_square_m, "mono: ground chessboard square size [m]");
-  b.Add("dead-reckoning-prior", &dead_reckoning_prior,
+  b.Add("target-cols", &target_cols, "target_cols", "mono: inner corners of the ground chessboard per row");
+  b.Add("target-rows", &target_rows, "target_rows", "mono: inner corners of the ground chessboard per column");
+  b.Add("target-square", &target_square_m, "target_square_m", "mono: ground chessboard square size [m]");
+  b.Add("dead-reckoning-prior", &dead_reckoning_prior, "dead_reckoning_prior",
         "stereo and mono: use wheels + gyro as the motion prior and the fallback when the dataset has them");
-  b.Add("max-frames", &max_frames, "process at most this many frames (0: all)");
+  b.Add("max-frames", &max_frames, "max_frames", "process at most this many frames (0: all)");
 }
 
 void OdometryRunOptions::Check() const {
-  const OdometryMethod m = ParseMethod(method);
-  if (m == OdometryMethod::kMono) mono.Check();
-  if (!std::isfinite(ground_height_m)) throw Error("--ground-height", "", "a finite height [m]");
-  if (max_frames < 0) throw Error("--max-frames", "", fmt::format("a count >= 0, got {}", max_frames));
-  if (m == OdometryMethod::kStereo) stereo.Check();
+  constexpr const char* kOwner = "OdometryRunOptions";
+  if (!HasEnumName(method, kOdometryMethodNames)) {
+    throw OptionError(
+        kOwner, "method",
+        fmt::format("one of {}, got {}", EnumChoices(kOdometryMethodNames), EnumName(method, kOdometryMethodNames)));
+  }
+  if (method == OdometryMethod::kMono) mono.Check();
+  if (!std::isfinite(ground_height_m)) throw OptionError(kOwner, "ground_height_m", "a finite height [m]");
+  if (max_frames < 0) throw OptionError(kOwner, "max_frames", fmt::format("a count >= 0, got {}", max_frames));
+  if (method == OdometryMethod::kStereo) stereo.Check();
 }
 
 int FramesToProcess(const Dataset& ds, const OdometryRunOptions& options) {
@@ -314,7 +315,7 @@ OdometryReport RunOdometry(const Dataset& ds, const OdometryRunOptions& options,
   const int n = FramesToProcess(ds, options);
   if (n < 1) throw Error(manifest, "frames", "at least one frame");
   OdometryReport report;
-  report.settings.method = ParseMethod(options.method);
+  report.settings.method = options.method;
   report.settings.dataset = ds.root.string();
   report.settings.frames = n;
   std::optional<DeadReckoning> dr;

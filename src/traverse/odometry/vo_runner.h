@@ -6,7 +6,7 @@
 // (odometry_report.h). The estimators (stereo_vo.h, mono_vo.h,
 // dead_reckoning.h) know nothing of datasets or files.
 //
-//   OdometryRunOptions options;  options.method = "stereo";
+//   OdometryRunOptions options;  options.method = OdometryMethod::kStereo;
 //   OdometryReport report = RunOdometry(ReadDataset(dir), options);
 //   WriteTumTrajectory(ws / "trajectory.tum", report.trajectory);  // world_from_rover, F0
 //   WriteJsonFile(ws / "odometry.json", report.ToJson());
@@ -50,7 +50,7 @@ namespace traverse {
 class OptionsBinder;
 
 struct OdometryRunOptions {
-  std::string method = "stereo";  // stereo | mono | deadreckoning
+  OdometryMethod method = OdometryMethod::kStereo;  // stereo | mono | deadreckoning
   StereoVoOptions stereo;
   MonoVoOptions mono;
   // mono: the ground plane z = ground_height_m in the rover frame, or, when
@@ -66,7 +66,7 @@ struct OdometryRunOptions {
   int max_frames = 0;
 
   void Bind(OptionsBinder& binder);
-  void Check() const;  // throws Error naming the option
+  void Check() const;  // throws OptionError("OdometryRunOptions", field, ...)
 };
 
 // Called after each frame with (frames done, frames total).
