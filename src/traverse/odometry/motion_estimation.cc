@@ -265,17 +265,8 @@ double ChiSquareQuantile(double p, int dof) {
 // ---------------------------------------------------------------------------
 
 void RansacOptions::Check() const {
+  loop.Check();
   constexpr const char* kOwner = "RansacOptions";
-  if (max_iterations < 1) {
-    throw OptionError(kOwner, "max_iterations", fmt::format("at least 1, got {}", max_iterations));
-  }
-  if (min_iterations < 0 || min_iterations > max_iterations) {
-    throw OptionError(kOwner, "min_iterations",
-                      fmt::format("between 0 and max_iterations ({}), got {}", max_iterations, min_iterations));
-  }
-  if (!(confidence > 0.0 && confidence < 1.0)) {
-    throw OptionError(kOwner, "confidence", fmt::format("a probability in (0, 1), got {}", confidence));
-  }
   if (!(inlier_probability > 0.0 && inlier_probability < 1.0)) {
     throw OptionError(kOwner, "inlier_probability", fmt::format("a probability in (0, 1), got {}", inlier_probability));
   }
@@ -290,14 +281,20 @@ void RansacOptions::Check() const {
 
 void RansacOptions::Bind(OptionsBinder& b) {
   OptionsBinder::Scope scope(b, "RansacOptions");
-  b.Add("ransac-max-iterations", &max_iterations, "max_iterations", "VO RANSAC: most samples drawn");
-  b.Add("ransac-min-iterations", &min_iterations, "min_iterations",
-        "VO RANSAC: fewest samples drawn before adaptive stopping");
-  b.Add("ransac-confidence", &confidence, "confidence",
-        "VO RANSAC: stop once an all-inlier sample was drawn with this probability");
+  {
+    OptionsBinder::Scope loop_scope(b, "RansacLoopOptions");
+    b.Add("ransac-max-iterations", &loop.max_iterations, "max_iterations", "VO RANSAC: most samples drawn");
+    b.Add("ransac-min-iterations", &loop.min_iterations, "min_iterations",
+          "VO RANSAC: fewest samples drawn before adaptive stopping");
+    b.Add("ransac-confidence", &loop.confidence, "confidence",
+          "VO RANSAC: stop once an all-inlier sample was drawn with this probability");
+  }
   b.Add("ransac-inlier-probability", &inlier_probability, "inlier_probability",
         "VO RANSAC: a true match passes the Mahalanobis inlier gate with this probability");
-  b.Add("ransac-seed", &random_seed, "random_seed", "VO RANSAC: random seed");
+  {
+    OptionsBinder::Scope loop_scope(b, "RansacLoopOptions");
+    b.Add("ransac-seed", &loop.random_seed, "random_seed", "VO RANSAC: random seed");
+  }
 }
 
 namespace {
@@ -378,10 +375,6 @@ class RigidMotionEstimator {
 
 static_assert(RansacSampleChecker<RigidMotionEstimator> && RansacLocalOptimizer<RigidMotionEstimator>);
 
-// Refinements per locally optimised hypothesis, at most (each of
-// lo_options_.max_iterations Gauss–Newton steps); growth usually stops sooner.
-constexpr int kLocalOptimizationRounds = 4;
-
 }  // namespace
 
 RansacReport RansacRigidMotion(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matrix3d> c1,
@@ -399,15 +392,12 @@ RansacReport RansacRigidMotion(std::span<const Eigen::Vector3d> p1, std::span<co
     return report;
   }
 
-  RansacLoopOptions loop_options;
+  // The loop's settings as given, with the gate and the consensus size of
+  // this problem; each local optimisation round is at most
+  // lo_options_.max_iterations Gauss–Newton steps (growth usually stops sooner).
+  RansacLoopOptions loop_options = options.loop;
   loop_options.inlier_threshold = report.inlier_threshold;
-  loop_options.max_iterations = options.max_iterations;
-  loop_options.min_iterations = options.min_iterations;
-  loop_options.confidence = options.confidence;
   loop_options.min_inliers = min_inliers;
-  loop_options.local_optimization = options.local_optimization;
-  loop_options.local_optimization_rounds = kLocalOptimizationRounds;
-  loop_options.random_seed = options.random_seed;
   RansacLoopReport<Rigid3d> loop = RansacLoop(RigidMotionEstimator(p1, c1, p2, c2, options), loop_options);
 
   report.num_iterations = loop.num_iterations;

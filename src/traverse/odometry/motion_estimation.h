@@ -105,6 +105,7 @@
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
+#include "traverse/geometry/ransac.h"
 #include "traverse/geometry/rigid3.h"
 #include "traverse/stereo/triangulation.h"
 
@@ -140,15 +141,14 @@ double ChiSquareQuantile(double p, int dof);
 // RANSAC.
 
 struct RansacOptions {
-  // Upper bound on samples drawn (degenerate and rigidity-rejected ones
-  // included), ≥ 1.
-  int max_iterations = 1000;
-  // Lower bound on samples drawn before adaptive stopping may end the loop, ≥ 0.
-  int min_iterations = 20;
-  // Stop once the probability that some drawn sample was all inliers reaches
-  // this, given the best inlier ratio w so far: N = log(1 − p) / log(1 − w³).
-  // In (0, 1).
-  double confidence = 0.999;
+  // The generic loop's settings (geometry/ransac.h): max_iterations (≥ 1;
+  // degenerate and rigidity-rejected samples included), min_iterations drawn
+  // before adaptive stopping (N = log(1 − p) / log(1 − w³), given the best
+  // inlier ratio w so far), confidence p, local_optimization (Chum, Matas &
+  // Kittler 2003, "Locally optimized RANSAC"; see the top of this file) and
+  // random_seed. RansacRigidMotion sets its inlier_threshold (from
+  // inlier_probability) and min_inliers itself.
+  RansacLoopOptions loop{.min_iterations = 20};
   // Probability that a true correspondence passes the inlier gate under the
   // noise model; the gate is εᵀ W ε ≤ ChiSquareQuantile(p, 3) (11.34 for
   // 0.99). In (0, 1).
@@ -162,12 +162,8 @@ struct RansacOptions {
   // Skip samples whose pairwise distances disagree between the frames by more
   // than the gate χ²₁(inlier_probability) allows under the points' covariances.
   bool rigidity_check = true;
-  // Local optimisation of each new best hypothesis (Chum, Matas & Kittler
-  // 2003, "Locally optimized RANSAC"; see the top of this file).
-  bool local_optimization = true;
-  uint64_t random_seed = 0;
 
-  void Check() const;  // throws OptionError("RansacOptions", field, ...)
+  void Check() const;  // throws OptionError("RansacOptions" or "RansacLoopOptions", field, ...)
   // --ransac-max-iterations, --ransac-min-iterations, --ransac-confidence,
   // --ransac-inlier-probability, --ransac-seed.
   void Bind(OptionsBinder& binder);

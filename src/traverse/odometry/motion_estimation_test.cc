@@ -258,7 +258,7 @@ TEST(EstimateStereoMotion, RecoversAKnownMotionExactly) {
   EXPECT_EQ(r.inliers, 150);
   EXPECT_LT(r.rms_error_m, 1e-9);
   // All inliers: the adaptive stop ends RANSAC at min_iterations.
-  EXPECT_EQ(r.ransac_iterations, StereoMotionOptions().ransac.min_iterations);
+  EXPECT_EQ(r.ransac_iterations, StereoMotionOptions().ransac.loop.min_iterations);
 }
 
 // Replaces a fraction of the correspondences by gross mismatches: frame-1
@@ -338,7 +338,7 @@ TEST(EstimateStereoMotion, IsDeterministicGivenTheSeed) {
   NoisyPoints z = Observe(s, 0.5, rng);
   InjectOutliers(0.3, kStep, &z.p1, z.c1, z.p2, z.c2, rng);
   StereoMotionOptions options;
-  options.ransac.random_seed = 99;
+  options.ransac.loop.random_seed = 99;
   const StereoMotionResult a = EstimateStereoMotion(z.p1, z.c1, z.p2, z.c2, options);
   const StereoMotionResult b = EstimateStereoMotion(z.p1, z.c1, z.p2, z.c2, options);
   ASSERT_TRUE(a.success && b.success);
@@ -551,8 +551,9 @@ TEST(EstimateStereoMotion, FailuresAreReportedWithAReason) {
 TEST(EstimateStereoMotion, OptionsCheckNamesTheOption) {
   StereoMotionOptions o;
   o.Check();
-  o.ransac.confidence = 1.0;
-  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("RansacOptions: confidence: expected"), std::string::npos);
+  o.ransac.loop.confidence = 1.0;
+  EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("RansacLoopOptions: confidence: expected"),
+            std::string::npos);
   o = StereoMotionOptions();
   o.ransac.inlier_probability = 0.0;
   EXPECT_NE(testing::ErrorMessage([&] { o.Check(); }).find("RansacOptions: inlier_probability: expected"),
@@ -567,6 +568,62 @@ TEST(EstimateStereoMotion, OptionsCheckNamesTheOption) {
             std::string::npos);
 }
 
+TEST(RansacOptions, EmbedsTheLoopsOptionsAndNamesEachField) {
+  // The generic loop's settings, with the VO's own lower bound on samples.
+  const RansacOptions defaults;
+  EXPECT_EQ(defaults.loop.max_iterations, 1000);
+  EXPECT_EQ(defaults.loop.min_iterations, 20);
+  EXPECT_EQ(defaults.loop.confidence, 0.999);
+  EXPECT_TRUE(defaults.loop.local_optimization);
+  EXPECT_EQ(defaults.loop.random_seed, 0u);
+  using testing::OptionErrorField;
+  const auto field = [](auto edit) {
+    RansacOptions o;
+    edit(o);
+    return OptionErrorField([&] { o.Check(); });
+  };
+  EXPECT_EQ(field([](RansacOptions& o) { o.loop.max_iterations = 0; }), "RansacLoopOptions.max_iterations");
+  EXPECT_EQ(field([](RansacOptions& o) { o.loop.min_iterations = 2000; }), "RansacLoopOptions.min_iterations");
+  EXPECT_EQ(field([](RansacOptions& o) { o.inlier_probability = 1.0; }), "RansacOptions.inlier_probability");
+  EXPECT_EQ(field([](RansacOptions& o) { o.min_sample_separation_m = -1.0; }), "RansacOptions.min_sample_separation_m");
+  EXPECT_EQ(field([](RansacOptions& o) { o.min_sample_aspect = 0.9; }), "RansacOptions.min_sample_aspect");
+  EXPECT_EQ(OptionErrorField([] {
+              StereoMotionOptions o;
+              o.max_refinement_rounds = 0;
+              o.Check();
+            }),
+            "StereoMotionOptions.max_refinement_rounds");
+  EXPECT_EQ(OptionErrorField([] {
+              MlRefinementOptions o;
+              o.step_tolerance = 0.0;
+              o.Check();
+            }),
+            "MlRefinementOptions.step_tolerance");
+
+  // The flags keep their names; the loop's fields are bound under its type.
+  CLI::App app;
+  OptionsBinder binder(&app);
+  RansacOptions bound;
+  bound.Bind(binder);
+  std::vector<std::string> args = {"3", "--ransac-seed", "0.99", "--ransac-confidence", "5",
+                                   "--ransac-min-iterations", "300", "--ransac-max-iterations"};
+  app.parse(args);  // CLI11 takes the arguments in reverse order
+  EXPECT_EQ(bound.loop.max_iterations, 300);
+  EXPECT_EQ(bound.loop.min_iterations, 5);
+  EXPECT_EQ(bound.loop.confidence, 0.99);
+  EXPECT_EQ(bound.loop.random_seed, 3u);
+  const nlohmann::json settings = binder.Settings();
+  for (const char* key : {"ransac-max-iterations", "ransac-min-iterations", "ransac-confidence",
+                          "ransac-inlier-probability", "ransac-seed"}) {
+    EXPECT_TRUE(settings.contains(key)) << key;
+  }
+  EXPECT_EQ(settings.size(), 5u);
+  EXPECT_EQ(binder.FlagFor("RansacLoopOptions", "max_iterations"), "--ransac-max-iterations");
+  EXPECT_EQ(binder.FlagFor("RansacOptions", "inlier_probability"), "--ransac-inlier-probability");
+  bound.loop.min_iterations = 400;
+  EXPECT_EQ(testing::ErrorMessage([&] { bound.Check(); }).rfind("--ransac-min-iterations: expected", 0), 0u);
+}
+
 TEST(StereoStepOptions, BindParsesTheCommandLine) {
   CLI::App app;
   OptionsBinder binder(&app);
@@ -578,15 +635,15 @@ TEST(StereoStepOptions, BindParsesTheCommandLine) {
   options.Check();
   EXPECT_EQ(options.triangulation.pixel_sigma_px, 0.3);
   EXPECT_EQ(options.triangulation.min_disparity_px, 2.0);
-  EXPECT_EQ(options.motion.ransac.random_seed, 7u);
+  EXPECT_EQ(options.motion.ransac.loop.random_seed, 7u);
   EXPECT_EQ(options.motion.ransac.inlier_probability, 0.95);
   EXPECT_EQ(options.motion.min_inliers, 12);
   EXPECT_EQ(options.motion.refinement.max_iterations, 5);
   EXPECT_EQ(binder.Settings()["pixel-sigma"], 0.3);
   // While the binder lives, a field's error names its flag.
-  options.motion.ransac.confidence = 2.0;
+  options.motion.ransac.loop.confidence = 2.0;
   EXPECT_EQ(testing::ErrorMessage([&] { options.Check(); }).rfind("--ransac-confidence: expected", 0), 0u);
-  options.motion.ransac.confidence = 0.99;
+  options.motion.ransac.loop.confidence = 0.99;
   options.motion.refinement.max_iterations = 0;
   EXPECT_EQ(testing::ErrorMessage([&] { options.Check(); }).rfind("--ml-max-iterations: expected", 0), 0u);
 }

@@ -57,8 +57,8 @@ TEST(OdometryRunOptions, ChecksNameTheField) {
   EXPECT_EQ(field([](OdometryRunOptions& o) { o.stereo.bucketing.cell_width = 0; }), "BucketingOptions.cell_width");
   EXPECT_EQ(field([](OdometryRunOptions& o) { o.stereo.features.surf.num_layers = 2; }), "SurfOptions.num_layers");
   EXPECT_EQ(field([](OdometryRunOptions& o) { o.stereo.temporal_match.max_ratio = 0.0f; }), "MatchOptions.max_ratio");
-  EXPECT_EQ(field([](OdometryRunOptions& o) { o.stereo.step.motion.ransac.confidence = 0.0; }),
-            "RansacOptions.confidence");
+  EXPECT_EQ(field([](OdometryRunOptions& o) { o.stereo.step.motion.ransac.loop.confidence = 0.0; }),
+            "RansacLoopOptions.confidence");
 
   // At the command line the same errors name the flags.
   CLI::App app;
