@@ -22,6 +22,7 @@
 #include "traverse/sim/simulate.h"
 #include "traverse/util/error.h"
 #include "traverse/util/log.h"
+#include "traverse/util/options.h"
 
 namespace traverse::app {
 namespace {
@@ -44,8 +45,12 @@ int RunDemo(int argc, char** argv) {
   std::string data_dir = DefaultDataDir().string();
   cli.add_option("--out", out_dir, "workspace folder for the products")->capture_default_str();
   cli.add_option("--scenario", scenario_name, "scenario to simulate")->capture_default_str();
-  cli.add_option("--frames", overrides.max_frames, "stereo pairs to simulate (0: the whole scenario)")->capture_default_str();
-  cli.add_option("--resolution", overrides.resolution, "image size, e.g. 320x240 for a quicker look");
+  OptionsBinder binder(&cli);
+  {  // Two of the scenario's overrides, with the demo's own help.
+    OptionsBinder::Scope scope(binder, "ScenarioOverrides");
+    binder.Add("frames", &overrides.max_frames, "max_frames", "stereo pairs to simulate (0: the whole scenario)");
+    binder.Add("resolution", &overrides.resolution, "resolution", "image size, e.g. 320x240 for a quicker look");
+  }
   cli.add_option("--threads", threads, "rendering threads (0: all cores)")->capture_default_str();
   cli.add_option("--data", data_dir, "real-data folder (devon_island/ is used when present)")->capture_default_str();
   AddCommonOptions(cli, &log_level);

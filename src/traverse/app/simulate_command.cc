@@ -6,6 +6,7 @@
 #include "traverse/sim/simulate.h"
 #include "traverse/util/error.h"
 #include "traverse/util/log.h"
+#include "traverse/util/options.h"
 
 namespace traverse::app {
 
@@ -20,15 +21,8 @@ int RunSimulate(int argc, char** argv) {
   cli.add_option("--scenario", scenario_name, "scenario name (see --list)");
   cli.add_option("--out", out_dir, "dataset folder to write");
   cli.add_flag("--list", list, "list the scenarios and exit");
-  cli.add_option("--seed", overrides.seed, "random seed (terrain, noise, GPR, ...)")->capture_default_str();
-  cli.add_option("--frames", overrides.max_frames, "at most this many frames (0: all)")->capture_default_str();
-  cli.add_option("--resolution", overrides.resolution, "stereo image size, e.g. 640x480 or 1280x960");
-  cli.add_option("--arc-deg", overrides.arc_deg, "flat-arc: turn angle [deg], 45..280");
-  cli.add_option("--arc-radius", overrides.arc_radius_m, "flat-arc: radius [m]");
-  cli.add_option("--speed", overrides.speed_mps, "flat-*: rover speed [m/s]");
-  cli.add_option("--fps", overrides.frame_rate_hz, "flat-*: frames per second instead of a frame every 1.5 cm");
-  cli.add_option("--illumination-change", overrides.illumination_change,
-                 "per-frame global illumination change, relative amplitude (0.3: +/-30 %)");
+  OptionsBinder binder(&cli);
+  overrides.Bind(binder);
   cli.add_option("--threads", options.num_threads, "rendering threads (0: all cores)")->capture_default_str();
   cli.add_flag("--write-depth", options.write_depth, "also write ground-truth depth maps (float TIFF)");
   AddCommonOptions(cli, &log_level);

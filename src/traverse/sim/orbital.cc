@@ -180,8 +180,8 @@ GeoRaster EmptyProduct(const OrbitalTruth& truth, const OrbitalGrid& grid, int t
   return r;
 }
 
-void CheckRange(bool ok, const char* option, const std::string& expectation, double value) {
-  if (!ok) throw Error(std::string("--") + option, "", fmt::format("{}, got {}", expectation, value));
+void CheckRange(bool ok, const char* field, const std::string& expectation, double value) {
+  if (!ok) throw OptionError("OrbitalOptions", field, fmt::format("{}, got {}", expectation, value));
 }
 
 }  // namespace
@@ -190,72 +190,75 @@ void CheckRange(bool ok, const char* option, const std::string& expectation, dou
 // Options
 
 void OrbitalOptions::Bind(OptionsBinder& b) {
-  b.Add("orbital-site-lat", &site_latitude_deg, "planetocentric latitude of the site origin [deg]");
-  b.Add("orbital-site-lon", &site_longitude_deg, "east longitude of the site origin [deg]");
-  b.Add("orbital-site-elevation", &site_elevation_m, "DTM value of the site's z = 0 [m]");
-  b.Add("orbital-ori-pixel", &ori_pixel_size_m, "orthoimage pixel size [m]");
-  b.Add("orbital-dtm-pixel", &dtm_pixel_size_m, "DTM pixel size [m]");
-  b.Add("orbital-ori-supersampling", &ori_supersampling, "orthoimage samples per pixel side");
-  b.Add("orbital-dtm-supersampling", &dtm_supersampling, "DTM samples per pixel side");
-  b.Add("orbital-margin", &margin_m, "margin around the misregistered scene [m]");
-  b.Add("orbital-sun-elevation", &sun_elevation_deg, "orbital sun elevation [deg]");
-  b.Add("orbital-sun-azimuth", &sun_azimuth_deg, "orbital sun azimuth, clockwise from north [deg]");
-  b.Add("orbital-ambient", &ambient, "diffuse share of the illumination [0, 1)");
-  b.Add("orbital-cast-shadows", &cast_shadows, "render cast shadows (true/false)");
-  b.Add("orbital-ori-gain", &ori_gain_dn, "orthoimage DN per unit I/F");
-  b.Add("orbital-ori-noise", &ori_noise_dn, "orthoimage noise sigma [DN]");
-  b.Add("orbital-dtm-noise", &dtm_noise_m, "DTM noise sigma [m]");
-  b.Add("orbital-shift-east", &misregistration_shift_east_m, "misregistration shift east [m]");
-  b.Add("orbital-shift-north", &misregistration_shift_north_m, "misregistration shift north [m]");
-  b.Add("orbital-rotation", &misregistration_rotation_deg, "misregistration rotation, counter-clockwise [deg]");
-  b.Add("orbital-quadratic-east", &misregistration_quadratic_east_per_m,
+  OptionsBinder::Scope scope(b, "OrbitalOptions");
+  b.Add("orbital-site-lat", &site_latitude_deg, "site_latitude_deg",
+        "planetocentric latitude of the site origin [deg]");
+  b.Add("orbital-site-lon", &site_longitude_deg, "site_longitude_deg", "east longitude of the site origin [deg]");
+  b.Add("orbital-site-elevation", &site_elevation_m, "site_elevation_m", "DTM value of the site's z = 0 [m]");
+  b.Add("orbital-ori-pixel", &ori_pixel_size_m, "ori_pixel_size_m", "orthoimage pixel size [m]");
+  b.Add("orbital-dtm-pixel", &dtm_pixel_size_m, "dtm_pixel_size_m", "DTM pixel size [m]");
+  b.Add("orbital-ori-supersampling", &ori_supersampling, "ori_supersampling", "orthoimage samples per pixel side");
+  b.Add("orbital-dtm-supersampling", &dtm_supersampling, "dtm_supersampling", "DTM samples per pixel side");
+  b.Add("orbital-margin", &margin_m, "margin_m", "margin around the misregistered scene [m]");
+  b.Add("orbital-sun-elevation", &sun_elevation_deg, "sun_elevation_deg", "orbital sun elevation [deg]");
+  b.Add("orbital-sun-azimuth", &sun_azimuth_deg, "sun_azimuth_deg", "orbital sun azimuth, clockwise from north [deg]");
+  b.Add("orbital-ambient", &ambient, "ambient", "diffuse share of the illumination [0, 1)");
+  b.Add("orbital-cast-shadows", &cast_shadows, "cast_shadows", "render cast shadows (true/false)");
+  b.Add("orbital-ori-gain", &ori_gain_dn, "ori_gain_dn", "orthoimage DN per unit I/F");
+  b.Add("orbital-ori-noise", &ori_noise_dn, "ori_noise_dn", "orthoimage noise sigma [DN]");
+  b.Add("orbital-dtm-noise", &dtm_noise_m, "dtm_noise_m", "DTM noise sigma [m]");
+  b.Add("orbital-shift-east", &misregistration_shift_east_m, "misregistration_shift_east_m",
+        "misregistration shift east [m]");
+  b.Add("orbital-shift-north", &misregistration_shift_north_m, "misregistration_shift_north_m",
+        "misregistration shift north [m]");
+  b.Add("orbital-rotation", &misregistration_rotation_deg, "misregistration_rotation_deg",
+        "misregistration rotation, counter-clockwise [deg]");
+  b.Add("orbital-quadratic-east", &misregistration_quadratic_east_per_m, "misregistration_quadratic_east_per_m",
         "misregistration east terms of ux^2, ux*uy, uy^2 [1/m], comma-separated")
       ->delimiter(',');
-  b.Add("orbital-quadratic-north", &misregistration_quadratic_north_per_m,
+  b.Add("orbital-quadratic-north", &misregistration_quadratic_north_per_m, "misregistration_quadratic_north_per_m",
         "misregistration north terms of ux^2, ux*uy, uy^2 [1/m], comma-separated")
       ->delimiter(',');
-  b.Add("orbital-seed", &random_seed, "seed of the orbital products' noise");
+  b.Add("orbital-seed", &random_seed, "random_seed", "seed of the orbital products' noise");
 }
 
 void OrbitalOptions::Check() const {
   auto finite = [](double v) { return std::isfinite(v); };
-  CheckRange(finite(site_latitude_deg) && std::abs(site_latitude_deg) < 89.0, "orbital-site-lat",
+  CheckRange(finite(site_latitude_deg) && std::abs(site_latitude_deg) < 89.0, "site_latitude_deg",
              "a latitude in (-89, 89) degrees", site_latitude_deg);
   CheckRange(finite(site_longitude_deg) && site_longitude_deg >= -180.0 && site_longitude_deg <= 360.0,
-             "orbital-site-lon", "an east longitude in [-180, 360] degrees", site_longitude_deg);
-  CheckRange(finite(site_elevation_m) && std::abs(site_elevation_m) < 30000.0, "orbital-site-elevation",
+             "site_longitude_deg", "an east longitude in [-180, 360] degrees", site_longitude_deg);
+  CheckRange(finite(site_elevation_m) && std::abs(site_elevation_m) < 30000.0, "site_elevation_m",
              "an elevation within +-30 km", site_elevation_m);
-  CheckRange(finite(ori_pixel_size_m) && ori_pixel_size_m > 0.0, "orbital-ori-pixel", "a pixel size > 0 m",
+  CheckRange(finite(ori_pixel_size_m) && ori_pixel_size_m > 0.0, "ori_pixel_size_m", "a pixel size > 0 m",
              ori_pixel_size_m);
-  CheckRange(finite(dtm_pixel_size_m) && dtm_pixel_size_m > 0.0, "orbital-dtm-pixel", "a pixel size > 0 m",
+  CheckRange(finite(dtm_pixel_size_m) && dtm_pixel_size_m > 0.0, "dtm_pixel_size_m", "a pixel size > 0 m",
              dtm_pixel_size_m);
-  CheckRange(ori_supersampling >= 1 && ori_supersampling <= 16, "orbital-ori-supersampling", "1 to 16",
-             ori_supersampling);
-  CheckRange(dtm_supersampling >= 1 && dtm_supersampling <= 16, "orbital-dtm-supersampling", "1 to 16",
-             dtm_supersampling);
-  CheckRange(finite(margin_m) && margin_m >= 0.0, "orbital-margin", "a margin >= 0 m", margin_m);
+  CheckRange(ori_supersampling >= 1 && ori_supersampling <= 16, "ori_supersampling", "1 to 16", ori_supersampling);
+  CheckRange(dtm_supersampling >= 1 && dtm_supersampling <= 16, "dtm_supersampling", "1 to 16", dtm_supersampling);
+  CheckRange(finite(margin_m) && margin_m >= 0.0, "margin_m", "a margin >= 0 m", margin_m);
   if (extent && !(extent->x_min < extent->x_max && extent->y_min < extent->y_max)) {
-    throw Error("--orbital-extent", "", "a non-empty box (x_min < x_max, y_min < y_max)");
+    throw OptionError("OrbitalOptions", "extent", "a non-empty box (x_min < x_max, y_min < y_max)");
   }
-  CheckRange(finite(sun_elevation_deg) && sun_elevation_deg >= 1.0 && sun_elevation_deg <= 90.0,
-             "orbital-sun-elevation", "an elevation in [1, 90] degrees", sun_elevation_deg);
-  CheckRange(finite(sun_azimuth_deg) && sun_azimuth_deg >= 0.0 && sun_azimuth_deg <= 360.0, "orbital-sun-azimuth",
+  CheckRange(finite(sun_elevation_deg) && sun_elevation_deg >= 1.0 && sun_elevation_deg <= 90.0, "sun_elevation_deg",
+             "an elevation in [1, 90] degrees", sun_elevation_deg);
+  CheckRange(finite(sun_azimuth_deg) && sun_azimuth_deg >= 0.0 && sun_azimuth_deg <= 360.0, "sun_azimuth_deg",
              "an azimuth in [0, 360] degrees", sun_azimuth_deg);
-  CheckRange(finite(ambient) && ambient >= 0.0 && ambient < 1.0, "orbital-ambient", "a share in [0, 1)", ambient);
-  CheckRange(finite(ori_gain_dn) && ori_gain_dn > 0.0, "orbital-ori-gain", "a gain > 0 DN", ori_gain_dn);
-  CheckRange(finite(ori_noise_dn) && ori_noise_dn >= 0.0, "orbital-ori-noise", "a sigma >= 0 DN", ori_noise_dn);
-  CheckRange(finite(dtm_noise_m) && dtm_noise_m >= 0.0, "orbital-dtm-noise", "a sigma >= 0 m", dtm_noise_m);
-  CheckRange(finite(misregistration_shift_east_m), "orbital-shift-east", "a finite shift in metres",
+  CheckRange(finite(ambient) && ambient >= 0.0 && ambient < 1.0, "ambient", "a share in [0, 1)", ambient);
+  CheckRange(finite(ori_gain_dn) && ori_gain_dn > 0.0, "ori_gain_dn", "a gain > 0 DN", ori_gain_dn);
+  CheckRange(finite(ori_noise_dn) && ori_noise_dn >= 0.0, "ori_noise_dn", "a sigma >= 0 DN", ori_noise_dn);
+  CheckRange(finite(dtm_noise_m) && dtm_noise_m >= 0.0, "dtm_noise_m", "a sigma >= 0 m", dtm_noise_m);
+  CheckRange(finite(misregistration_shift_east_m), "misregistration_shift_east_m", "a finite shift in metres",
              misregistration_shift_east_m);
-  CheckRange(finite(misregistration_shift_north_m), "orbital-shift-north", "a finite shift in metres",
+  CheckRange(finite(misregistration_shift_north_m), "misregistration_shift_north_m", "a finite shift in metres",
              misregistration_shift_north_m);
   CheckRange(finite(misregistration_rotation_deg) && std::abs(misregistration_rotation_deg) <= 45.0,
-             "orbital-rotation", "a rotation in [-45, 45] degrees", misregistration_rotation_deg);
+             "misregistration_rotation_deg", "a rotation in [-45, 45] degrees", misregistration_rotation_deg);
   for (int k = 0; k < 3; ++k) {
-    CheckRange(finite(misregistration_quadratic_east_per_m[k]), "orbital-quadratic-east", "finite terms in 1/m",
-               misregistration_quadratic_east_per_m[k]);
-    CheckRange(finite(misregistration_quadratic_north_per_m[k]), "orbital-quadratic-north", "finite terms in 1/m",
-               misregistration_quadratic_north_per_m[k]);
+    CheckRange(finite(misregistration_quadratic_east_per_m[k]), "misregistration_quadratic_east_per_m",
+               "finite terms in 1/m", misregistration_quadratic_east_per_m[k]);
+    CheckRange(finite(misregistration_quadratic_north_per_m[k]), "misregistration_quadratic_north_per_m",
+               "finite terms in 1/m", misregistration_quadratic_north_per_m[k]);
   }
 }
 
@@ -380,16 +383,17 @@ OrbitalTruth MakeOrbitalTruth(const Bounds2d& surface_bounds, const OrbitalOptio
         const std::optional<Eigen::Vector2d> p = t.TrueSiteOfPixel(
             g == &t.ori ? OrbitalProduct::kOri : OrbitalProduct::kDtm, col, row);
         if (!p || Jacobian(m, *p - m.center_m).determinant() < 0.5) {
-          throw Error("--orbital-quadratic-east", "",
-                      "quadratic misregistration terms small enough for the transform to be invertible over the "
-                      "products (Jacobian determinant > 0.5)");
+          throw OptionError("OrbitalOptions",
+                            {"misregistration_quadratic_east_per_m", "misregistration_quadratic_north_per_m"},
+                            "quadratic misregistration terms small enough for the transform to be invertible over the "
+                            "products (Jacobian determinant > 0.5)");
         }
       }
     }
   }
   if (int64_t{t.ori.width} * t.ori.height > (int64_t{1} << 28)) {
-    throw Error("--orbital-ori-pixel", "",
-                fmt::format("an orthoimage under 2^28 pixels, got {} x {}", t.ori.width, t.ori.height));
+    throw OptionError("OrbitalOptions", "ori_pixel_size_m",
+                      fmt::format("an orthoimage under 2^28 pixels, got {} x {}", t.ori.width, t.ori.height));
   }
   return t;
 }

@@ -125,7 +125,7 @@ struct OrbitalOptions {
 
   // Binds --orbital-* options (site, resolutions, sun, noise, misregistration).
   void Bind(OptionsBinder& b);
-  // Throws Error("--orbital-...", "", expectation) for a value out of range.
+  // Throws OptionError("OrbitalOptions", field, expectation) for a value out of range.
   void Check() const;
 };
 

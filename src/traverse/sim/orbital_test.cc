@@ -16,6 +16,7 @@
 #include "test_support.h"
 #include "traverse/io/geotiff.h"
 #include "traverse/io/json_file.h"
+#include "traverse/util/options.h"
 #include "traverse/util/thread_pool.h"
 
 namespace traverse::sim {
@@ -428,17 +429,34 @@ TEST(OrbitalTest, WritesProductsThatGdalinfoReads) {
 TEST(OrbitalTest, RejectsBadOptionsAndTruthFiles) {
   OrbitalOptions o;
   o.sun_elevation_deg = 0.0;
-  EXPECT_THAT(ErrorMessage([&] { o.Check(); }), HasSubstr("--orbital-sun-elevation: expected an elevation in [1, 90]"));
+  EXPECT_THAT(ErrorMessage([&] { o.Check(); }),
+              HasSubstr("OrbitalOptions: sun_elevation_deg: expected an elevation in [1, 90]"));
   o = OrbitalOptions();
   o.ori_supersampling = 0;
-  EXPECT_THAT(ErrorMessage([&] { o.Check(); }), HasSubstr("--orbital-ori-supersampling"));
+  EXPECT_THAT(ErrorMessage([&] { o.Check(); }), HasSubstr("OrbitalOptions: ori_supersampling"));
   o = OrbitalOptions();
   o.site_latitude_deg = 95.0;
-  EXPECT_THAT(ErrorMessage([&] { o.Check(); }), HasSubstr("--orbital-site-lat"));
+  EXPECT_THAT(ErrorMessage([&] { o.Check(); }), HasSubstr("OrbitalOptions: site_latitude_deg"));
   o = OrbitalOptions();
   o.misregistration_quadratic_east_per_m = {0.05, 0.0, 0.0};  // folds the map over within 10 m
   EXPECT_THAT(ErrorMessage([&] { MakeOrbitalTruth(Bounds2d{-50, 50, -20, 20}, o); }),
               HasSubstr("invertible over the products"));
+
+  {  // Bound to the command line, the same errors name the flags.
+    CLI::App app;
+    OrbitalOptions bound;
+    OptionsBinder binder(&app);
+    bound.Bind(binder);
+    bound.sun_elevation_deg = 0.0;
+    EXPECT_THAT(ErrorMessage([&] { bound.Check(); }),
+                HasSubstr("--orbital-sun-elevation: expected an elevation in [1, 90]"));
+    bound = OrbitalOptions();
+    bound.misregistration_quadratic_east_per_m = {0.05, 0.0, 0.0};
+    EXPECT_THAT(ErrorMessage([&] {
+                  MakeOrbitalTruth(Bounds2d{-50, 50, -20, 20}, bound);
+                }),
+                HasSubstr("--orbital-quadratic-east"));
+  }
 
   TempDir dir;
   ::traverse::testing::WriteText(dir / "m.json", R"({"format": "traverse.orbital_misregistration", "version": 1,

@@ -36,10 +36,10 @@ void ParseResolution(const std::string& text, int* width, int* height) {
     *width = std::stoi(text.substr(0, x));
     *height = std::stoi(text.substr(x + 1));
   } catch (const std::exception&) {
-    throw Error("--resolution", "", "WIDTHxHEIGHT, e.g. 640x480 or 1280x960; got '" + text + "'");
+    throw OptionError("ScenarioOverrides", "resolution", "WIDTHxHEIGHT, e.g. 640x480 or 1280x960; got '" + text + "'");
   }
   if (*width < 16 || *height < 16 || *width > 8192 || *height > 8192) {
-    throw Error("--resolution", "", "an image size between 16 and 8192 px per side");
+    throw OptionError("ScenarioOverrides", "resolution", "an image size between 16 and 8192 px per side");
   }
 }
 
@@ -111,15 +111,40 @@ CameraSpec SideLookingCamera() {
   return cam;
 }
 
+void ScenarioOverrides::Bind(OptionsBinder& b) {
+  OptionsBinder::Scope scope(b, "ScenarioOverrides");
+  b.Add("seed", &seed, "seed", "random seed (terrain, noise, GPR, ...)");
+  b.Add("frames", &max_frames, "max_frames", "at most this many frames (0: all)");
+  // The rest default to the preset's value: the help shows no number.
+  b.Add("resolution", &resolution, "resolution", "stereo image size, e.g. 640x480 or 1280x960")->default_str("");
+  b.Add("arc-deg", &arc_deg, "arc_deg", "flat-arc: turn angle [deg], 45..280")->default_str("");
+  b.Add("arc-radius", &arc_radius_m, "arc_radius_m", "flat-arc: radius [m]")->default_str("");
+  b.Add("speed", &speed_mps, "speed_mps", "flat-*: rover speed [m/s]")->default_str("");
+  b.Add("fps", &frame_rate_hz, "frame_rate_hz", "flat-*: frames per second instead of a frame every 1.5 cm")
+      ->default_str("");
+  b.Add("illumination-change", &illumination_change, "illumination_change",
+        "per-frame global illumination change, relative amplitude (0.3: +/-30 %)")
+      ->default_str("");
+}
+
+void ScenarioOverrides::Check() const {
+  if (max_frames < 0) throw OptionError("ScenarioOverrides", "max_frames", "a non-negative frame limit");
+  if (illumination_change >= 0 && !(illumination_change < 0.9)) {
+    throw OptionError("ScenarioOverrides", "illumination_change", "a relative amplitude in [0, 0.9)");
+  }
+  int width = 0, height = 0;
+  ParseResolution(resolution, &width, &height);
+}
+
 void Scenario::Check() const {
   if (cameras.empty()) throw Error("scenario " + name, "cameras", "at least one camera");
   if (!(frame_spacing_m > 0) && !(frame_rate_hz > 0) && !mast_target_rock) {
     throw Error("scenario " + name, "frame_spacing_m", "a positive frame spacing or rate");
   }
   if (!(illumination_change >= 0 && illumination_change < 0.9)) {
-    throw Error("--illumination-change", "", "a relative amplitude in [0, 0.9)");
+    throw OptionError("Scenario", "illumination_change", "a relative amplitude in [0, 0.9)");
   }
-  if (max_frames < 0) throw Error("--frames", "", "a non-negative frame limit");
+  if (max_frames < 0) throw OptionError("Scenario", "max_frames", "a non-negative frame limit");
   terrain.Check();
   motion.Check();
   lighting.Check();
@@ -138,6 +163,7 @@ std::vector<std::string> ScenarioNames() {
 }
 
 Scenario MakeScenario(const std::string& name, const ScenarioOverrides& o) {
+  o.Check();
   Scenario s;
   int width = 640, height = 480;
   if (name == "tiny") {
@@ -177,7 +203,9 @@ Scenario MakeScenario(const std::string& name, const ScenarioOverrides& o) {
     s.with_gpr = true;
     s.with_orbital = true;
   } else if (name == "flat-straight" || name == "flat-arc") {
-    if (!o.resolution.empty()) throw Error("--resolution", "", "no resolution for the fixed 640x480 side camera");
+    if (!o.resolution.empty()) {
+      throw OptionError("ScenarioOverrides", "resolution", "no resolution for the fixed 640x480 side camera");
+    }
     s.name = name;
     s.seed = o.seed;
     s.terrain.kind = TerrainKind::kFlat;
@@ -202,8 +230,12 @@ Scenario MakeScenario(const std::string& name, const ScenarioOverrides& o) {
     } else {
       const double arc_deg = o.arc_deg > 0 ? o.arc_deg : 90.0;
       const double radius = o.arc_radius_m > 0 ? o.arc_radius_m : 2.5;
-      if (arc_deg < 45.0 || arc_deg > 280.0) throw Error("--arc-deg", "", "a turn between 45 and 280 degrees");
-      if (radius < 0.5 || radius > 8.0) throw Error("--arc-radius", "", "a radius between 0.5 and 8 m");
+      if (arc_deg < 45.0 || arc_deg > 280.0) {
+        throw OptionError("ScenarioOverrides", "arc_deg", "a turn between 45 and 280 degrees");
+      }
+      if (radius < 0.5 || radius > 8.0) {
+        throw OptionError("ScenarioOverrides", "arc_radius_m", "a radius between 0.5 and 8 m");
+      }
       s.description = "a " + std::to_string(static_cast<int>(arc_deg)) + " deg arc on flat paved ground, side camera";
       // Centre the circle on the terrain: start south of the origin heading east, turning left.
       s.path = CircularArc(Eigen::Vector2d(0.0, -radius), 0.0, radius, arc_deg * kDeg);

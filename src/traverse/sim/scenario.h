@@ -28,6 +28,7 @@
 #include "traverse/sim/render.h"
 #include "traverse/sim/sensors.h"
 #include "traverse/sim/terrain.h"
+#include "traverse/util/options.h"
 
 namespace traverse::sim {
 
@@ -56,6 +57,14 @@ struct ScenarioOverrides {
   // Relative amplitude of the per-frame global illumination change (clouds
   // passing), e.g. 0.3 for ±30 %; negative keeps the preset's.
   double illumination_change = -1.0;
+
+  // Binds --seed, --frames, --resolution, --arc-deg, --arc-radius, --speed,
+  // --fps and --illumination-change.
+  void Bind(OptionsBinder& b);
+  // Throws OptionError("ScenarioOverrides", field, expectation) for a value
+  // out of range (MakeScenario calls it; the preset-specific checks there
+  // throw the same).
+  void Check() const;
 };
 
 struct Scenario {

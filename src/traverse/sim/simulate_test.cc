@@ -14,6 +14,7 @@
 #include "traverse/io/gpr_dt1.h"
 #include "traverse/io/json_file.h"
 #include "traverse/util/error.h"
+#include "traverse/util/options.h"
 #include "traverse/util/text.h"
 
 namespace traverse::sim {
@@ -265,14 +266,64 @@ TEST(Scenarios, BadNamesAndOptionsAreErrors) {
   EXPECT_NE(testing::ErrorMessage([] { MakeScenario("moon", {}); }).find("--scenario"), std::string::npos);
   ScenarioOverrides o;
   o.resolution = "640by480";
-  EXPECT_NE(testing::ErrorMessage([&] { MakeScenario("lake-orbiter-transect", o); }).find("--resolution"),
+  EXPECT_NE(testing::ErrorMessage([&] {
+              MakeScenario("lake-orbiter-transect", o);
+            }).find("ScenarioOverrides: resolution: expected WIDTHxHEIGHT"),
             std::string::npos);
   o = {};
   o.arc_deg = 300;
-  EXPECT_NE(testing::ErrorMessage([&] { MakeScenario("flat-arc", o); }).find("--arc-deg"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessage([&] { MakeScenario("flat-arc", o); }).find("ScenarioOverrides: arc_deg: expected"),
+            std::string::npos);
   o = {};
   o.illumination_change = 2.0;
-  EXPECT_NE(testing::ErrorMessage([&] { MakeScenario("tiny", o); }).find("--illumination-change"), std::string::npos);
+  EXPECT_NE(
+      testing::ErrorMessage([&] { MakeScenario("tiny", o); }).find("ScenarioOverrides: illumination_change: expected"),
+      std::string::npos);
+  o = {};
+  o.max_frames = -3;
+  EXPECT_NE(testing::ErrorMessage([&] { MakeScenario("tiny", o); }).find("ScenarioOverrides: max_frames: expected"),
+            std::string::npos);
+  Scenario s = MakeScenario("tiny", {});
+  s.max_frames = -1;
+  EXPECT_NE(testing::ErrorMessage([&] { s.Check(); }).find("Scenario: max_frames: expected"), std::string::npos);
+  // Each is an OptionError naming its struct and field.
+  o = {};
+  o.arc_radius_m = 0.1;
+  EXPECT_EQ(testing::OptionErrorField([&] { MakeScenario("flat-arc", o); }), "ScenarioOverrides.arc_radius_m");
+  o = {};
+  o.resolution = "8x8";
+  EXPECT_EQ(testing::OptionErrorField([&] { o.Check(); }), "ScenarioOverrides.resolution");
+  OrbitalOptions orbital;
+  orbital.ambient = 1.0;
+  EXPECT_EQ(testing::OptionErrorField([&] { orbital.Check(); }), "OrbitalOptions.ambient");
+}
+
+TEST(Scenarios, BoundOptionErrorsNameTheFlags) {
+  CLI::App app;
+  ScenarioOverrides o;
+  OptionsBinder binder(&app);
+  o.Bind(binder);
+  o.max_frames = -3;
+  EXPECT_EQ(testing::ErrorMessage([&] { MakeScenario("tiny", o); }), "--frames: expected a non-negative frame limit");
+  o = {};
+  o.resolution = "640by480";
+  EXPECT_NE(testing::ErrorMessage([&] { MakeScenario("tiny", o); }).find("--resolution: expected WIDTHxHEIGHT"),
+            std::string::npos);
+  o = {};
+  o.resolution = "320x240";
+  EXPECT_NE(testing::ErrorMessage([&] { MakeScenario("flat-straight", o); }).find("--resolution: expected no"),
+            std::string::npos);
+  o = {};
+  o.arc_deg = 30;
+  EXPECT_NE(testing::ErrorMessage([&] { MakeScenario("flat-arc", o); }).find("--arc-deg: expected"), std::string::npos);
+  o = {};
+  o.arc_radius_m = 20;
+  EXPECT_NE(testing::ErrorMessage([&] { MakeScenario("flat-arc", o); }).find("--arc-radius: expected"),
+            std::string::npos);
+  o = {};
+  o.illumination_change = 0.95;
+  EXPECT_NE(testing::ErrorMessage([&] { MakeScenario("tiny", o); }).find("--illumination-change: expected"),
+            std::string::npos);
 }
 
 }  // namespace

@@ -1,0 +1,57 @@
+// `traverse simulate` and `traverse demo`: a scenario override out of range
+// is one line naming its flag, exit status 2, and nothing is written.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "cli_support.h"
+#include "test_support.h"
+
+namespace traverse {
+namespace {
+
+using testing::RunCli;
+namespace fs = std::filesystem;
+
+struct BadOverride {
+  std::vector<std::string> args;
+  std::string message;  // all of stderr, without its newline
+};
+
+void ExpectOneLineNamingTheFlag(const BadOverride& c, const fs::path& out) {
+  std::vector<std::string> args = c.args;
+  args.insert(args.end(), {"--out", out.string()});
+  const auto r = RunCli(args);
+  EXPECT_EQ(r.exit_code, 2) << c.message << ": " << r.err;
+  EXPECT_EQ(testing::CountLines(r.err), 1) << r.err;
+  EXPECT_EQ(r.err, c.message + "\n");
+  EXPECT_FALSE(fs::exists(out)) << c.message;
+}
+
+TEST(CliSimulate, OutOfRangeOverridesNameTheirFlag) {
+  testing::TempDir dir;
+  const std::vector<BadOverride> cases = {
+      {{"simulate", "--scenario", "flat-arc", "--arc-deg", "30"},
+       "traverse simulate: error: --arc-deg: expected a turn between 45 and 280 degrees"},
+      {{"simulate", "--scenario", "flat-arc", "--arc-radius", "20"},
+       "traverse simulate: error: --arc-radius: expected a radius between 0.5 and 8 m"},
+      {{"simulate", "--scenario", "tiny", "--frames", "-1"},
+       "traverse simulate: error: --frames: expected a non-negative frame limit"},
+      {{"simulate", "--scenario", "tiny", "--resolution", "640by480"},
+       "traverse simulate: error: --resolution: expected WIDTHxHEIGHT, e.g. 640x480 or 1280x960; got '640by480'"},
+      {{"simulate", "--scenario", "flat-straight", "--resolution", "320x240"},
+       "traverse simulate: error: --resolution: expected no resolution for the fixed 640x480 side camera"},
+      {{"simulate", "--scenario", "tiny", "--illumination-change", "0.95"},
+       "traverse simulate: error: --illumination-change: expected a relative amplitude in [0, 0.9)"},
+      {{"demo", "--frames", "-1"}, "traverse demo: error: --frames: expected a non-negative frame limit"},
+      {{"demo", "--resolution", "12x12"},
+       "traverse demo: error: --resolution: expected an image size between 16 and 8192 px per side"},
+  };
+  int k = 0;
+  for (const BadOverride& c : cases) ExpectOneLineNamingTheFlag(c, dir / ("out" + std::to_string(k++)));
+}
+
+}  // namespace
+}  // namespace traverse
