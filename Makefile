@@ -1,11 +1,12 @@
 # The two commands a user needs on a fresh Debian 12 machine:
 #   make demo   build (Release) and run the built-in demonstration
 #   make test   build with sanitizers and run the whole test suite
+# (`make lint` runs clang-tidy over the sources of that build; CI runs it after `make test`.)
 # Both install missing dependencies first (scripts/install-deps.sh).
 
 DEMO_OUT ?= build/demo-workspace
 
-.PHONY: deps demo test bench dev clean
+.PHONY: deps demo test lint bench dev clean
 
 deps:
 	scripts/install-deps.sh
@@ -19,6 +20,9 @@ test: deps
 	cmake --preset test
 	cmake --build --preset test
 	ctest --preset test
+
+lint: test
+	ctest --preset lint
 
 # Google Benchmarks, Release build; prints medians of repeated runs.
 bench: deps

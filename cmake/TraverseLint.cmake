@@ -1,10 +1,14 @@
-# Lint tests (ctest label "lint"), run by `make test` with the others.
+# Lint tests.
 #
-#   lint.layers      scripts/check_layers.py: includes, CMake DEPS and
+#   lint.layers      (label "lint", run by `make test` with the others)
+#                    scripts/check_layers.py: includes, CMake DEPS and
 #                    ARCHITECTURE.md's layer table agree.
-#   lint.clang_tidy  clang-tidy (.clang-tidy) over the production sources of
-#                    every module (src/traverse/<module>/*.cc, not the tests),
-#                    from this build's compile_commands.json; any finding fails.
+#   lint.clang_tidy  (label "tidy", run by `make lint`, which CI runs after
+#                    `make test`) clang-tidy (.clang-tidy) over the production
+#                    sources of every module (src/traverse/<module>/*.cc, not
+#                    the tests), from this build's compile_commands.json; any
+#                    finding fails. About four minutes on two cores: kept out of
+#                    the test phase so that tests report fast.
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
 add_test(NAME lint.layers COMMAND Python3::Interpreter ${PROJECT_SOURCE_DIR}/scripts/check_layers.py ${PROJECT_SOURCE_DIR})
 set_tests_properties(lint.layers PROPERTIES LABELS lint TIMEOUT 60)
@@ -18,9 +22,9 @@ if(TRAVERSE_CLANG_TIDY AND TRAVERSE_RUN_CLANG_TIDY)
            COMMAND ${TRAVERSE_RUN_CLANG_TIDY} -clang-tidy-binary ${TRAVERSE_CLANG_TIDY} -p ${CMAKE_BINARY_DIR}
                    -quiet -j 2 "^${PROJECT_SOURCE_DIR}/src/traverse/[a-z_]+/[a-z0-9_]+(?<!_test)\\.cc$")
   # It runs two clang-tidy processes: ctest counts both against its -j.
-  set_tests_properties(lint.clang_tidy PROPERTIES LABELS lint PROCESSORS 2 TIMEOUT 900)
+  set_tests_properties(lint.clang_tidy PROPERTIES LABELS tidy PROCESSORS 2 TIMEOUT 900)
 else()
   add_test(NAME lint.clang_tidy COMMAND ${CMAKE_COMMAND} -E echo
            "clang-tidy / run-clang-tidy not found: run scripts/install-deps.sh")
-  set_tests_properties(lint.clang_tidy PROPERTIES LABELS lint WILL_FAIL ON)
+  set_tests_properties(lint.clang_tidy PROPERTIES LABELS tidy WILL_FAIL ON)
 endif()

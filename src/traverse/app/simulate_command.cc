@@ -1,7 +1,6 @@
 // traverse simulate --scenario NAME --out DIR [--seed N] ...: a synthetic
 // Mars-analogue traverse with full ground truth (docs/simulate.md).
 #include <iostream>
-#include <map>
 #include <string>
 
 #include "traverse/app/command.h"
@@ -25,17 +24,7 @@ int RunSimulate(int argc, char** argv) {
   cli.add_flag("--list", list, "list the scenarios and exit");
   OptionsBinder binder(&cli);
   overrides.Bind(binder);
-  cli.add_option("--threads", options.num_threads, "rendering threads (0: all cores)")->capture_default_str();
-  cli.add_flag("--write-depth", options.write_depth, "also write ground-truth depth maps (float TIFF)");
-  const std::map<std::string, sim::RenderGeometry> renderers = {{"baked", sim::RenderGeometry::kBaked},
-                                                                {"exact", sim::RenderGeometry::kExact}};
-  cli.add_option("--renderer", options.geometry,
-                 "geometry to render: baked (height-field pyramid, fast) or exact (ray cast the model)")
-      ->transform(CLI::CheckedTransformer(renderers, CLI::ignore_case))
-      ->capture_default_str();
-  cli.add_option("--bake-cache-mb", options.bake_cache_mb, "memory for the baked pyramid's tiles [MB]")
-      ->check(CLI::Range(int64_t{64}, int64_t{1} << 40))
-      ->capture_default_str();
+  options.Bind(binder);
   AddCommonOptions(cli, &log_level);
 
   return RunCommand(cli, argc, argv, [&] {

@@ -2,11 +2,14 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <opencv2/imgcodecs.hpp>
 
+#include "traverse/geometry/rigid3.h"
 #include "traverse/io/json_file.h"
 #include "traverse/io/trajectory_io.h"
 #include "traverse/util/atomic_file.h"
@@ -127,13 +130,32 @@ RenderOptions FrameRenderOptions(const Scenario& scenario, double exposure_dn, i
   return r;
 }
 
+void SimulateOptions::Bind(OptionsBinder& b) {
+  OptionsBinder::Scope scope(b, "SimulateOptions");
+  b.Add("threads", &num_threads, "num_threads", "rendering threads (0: all cores)");
+  b.AddFlag("write-depth", &write_depth, "write_depth", "also write ground-truth depth maps (float TIFF)");
+  b.AddEnum("renderer", &geometry, "geometry", kRenderGeometryNames,
+            "geometry to render: baked (height-field pyramid, fast) or exact (ray cast the model)");
+  b.Add("bake-cache-mb", &bake_cache_mb, "bake_cache_mb", "memory for the baked pyramid's tiles [MB]");
+}
+
+void SimulateOptions::Check() const {
+  if (bake_cache_mb < 64) {
+    throw OptionError("SimulateOptions", "bake_cache_mb", fmt::format("at least 64 MB, got {}", bake_cache_mb));
+  }
+}
+
 nlohmann::json SimulationSummary::ToJson() const {
   return {{"scenario", scenario},       {"seed", seed},
           {"frames", frames},           {"images", images},
           {"distance_m", distance_m},   {"duration_s", duration_s},
           {"imu_samples", imu_samples}, {"wheel_samples", wheel_samples},
           {"gpr_traces", gpr_traces},   {"orbital", orbital},
-          {"render_ms_per_image", render_ms_per_image}, {"renderer", renderer}, {"seconds", seconds}};
+          {"render_ms_per_image", render_ms_per_image}, {"renderer", renderer}, {"seconds", seconds},
+          {"attitude",
+           {{"pitch_deg", {pitch_min_deg, pitch_max_deg}},
+            {"roll_deg", {roll_min_deg, roll_max_deg}},
+            {"max_step_change_deg", max_step_attitude_change_deg}}}};
 }
 
 SimulatedWorld::~SimulatedWorld() = default;
@@ -175,6 +197,7 @@ Rigid3d SimulatedWorld::SiteFromCamera(const CameraSpec& camera, const Rigid3d& 
 
 SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path& out_dir,
                            const SimulateOptions& options) {
+  options.Check();
   const auto t_start = Clock::now();
   std::error_code ec;
   std::filesystem::create_directories(out_dir, ec);
@@ -197,7 +220,6 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
 
   // Exposure fixed for the whole scenario from the first frame's view, as a
   // rover locks exposure for a traverse; illumination changes then show.
-  if (options.bake_cache_mb < 64) throw Error("SimulateOptions", "bake_cache_mb", "at least 64 MB");
   std::unique_ptr<BakedSurface> baked;
   if (options.geometry == RenderGeometry::kBaked) baked = std::make_unique<BakedSurface>(world.surface());
   const auto render = [&](const PinholeCamera& camera, const Rigid3d& site_from_camera, const RenderOptions& ro) {
@@ -341,7 +363,27 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
   summary.imu_samples = static_cast<int>(ds.imu_samples.size());
   summary.wheel_samples = static_cast<int>(ds.wheel_samples.size());
   summary.render_ms_per_image = images > 0 ? 1000.0 * render_seconds / images : 0.0;
-  summary.renderer = baked ? "baked" : "exact";
+  {
+    constexpr double kDeg = 180.0 / std::numbers::pi;
+    summary.pitch_min_deg = summary.roll_min_deg = std::numeric_limits<double>::infinity();
+    summary.pitch_max_deg = summary.roll_max_deg = -std::numeric_limits<double>::infinity();
+    for (size_t i = 0; i < n_frames; ++i) {
+      const Eigen::Matrix3d r = geo.site_from_rover[i].pose.RotationMatrix();
+      const double pitch = std::asin(std::clamp(r(2, 0), -1.0, 1.0)) * kDeg;
+      const double roll = std::atan2(r(2, 1), r(2, 2)) * kDeg;
+      summary.pitch_min_deg = std::min(summary.pitch_min_deg, pitch);
+      summary.pitch_max_deg = std::max(summary.pitch_max_deg, pitch);
+      summary.roll_min_deg = std::min(summary.roll_min_deg, roll);
+      summary.roll_max_deg = std::max(summary.roll_max_deg, roll);
+      if (i > 0) {
+        summary.max_step_attitude_change_deg =
+            std::max(summary.max_step_attitude_change_deg,
+                     RotationAngle(geo.site_from_rover[i - 1].pose.rotation.conjugate() *
+                                   geo.site_from_rover[i].pose.rotation) * kDeg);
+      }
+    }
+  }
+  summary.renderer = EnumName(options.geometry, kRenderGeometryNames);
   summary.seconds = Seconds(t_start, Clock::now());
   WriteJsonFile(out_dir / "truth" / "simulation.json", summary.ToJson());
   WriteDataset(ds, out_dir);  // dataset.json last: the folder is complete

@@ -14,6 +14,7 @@
 
 #include "traverse/sim/render.h"
 #include "traverse/sim/scenario.h"
+#include "traverse/util/options.h"
 
 namespace traverse::sim {
 
@@ -29,7 +30,14 @@ struct SimulateOptions {
   // Memory for the baked pyramid's tiles [MB], >= 64; least recently used
   // tiles are evicted between frames beyond it (output bytes do not depend on it).
   int64_t bake_cache_mb = 3072;
+
+  void Bind(OptionsBinder& b);
+  // Throws OptionError("SimulateOptions", field, expectation).
+  void Check() const;
 };
+
+inline const EnumNames<RenderGeometry> kRenderGeometryNames = {{"baked", RenderGeometry::kBaked},
+                                                                {"exact", RenderGeometry::kExact}};
 
 struct SimulationSummary {
   std::string scenario;
@@ -44,6 +52,13 @@ struct SimulationSummary {
   bool orbital = false;
   double render_ms_per_image = 0.0;
   std::string renderer;  // "baked" or "exact"
+  // The rover body's attitude over the frames (site frame, z up): pitch of
+  // the forward axis above the horizontal (nose up positive) and roll about
+  // it (left side up positive) [deg], and the largest attitude change
+  // between consecutive frames [deg].
+  double pitch_min_deg = 0.0, pitch_max_deg = 0.0;
+  double roll_min_deg = 0.0, roll_max_deg = 0.0;
+  double max_step_attitude_change_deg = 0.0;
   double seconds = 0.0;
   nlohmann::json ToJson() const;
 };

@@ -102,6 +102,25 @@ TEST_F(TinySimulation, DatasetReadsBackWithEverySensor) {
   EXPECT_EQ(ds.metadata["scenario"], "tiny");
   const nlohmann::json summary = nlohmann::json::parse(std::ifstream((*dir_) / "truth" / "simulation.json"));
   EXPECT_EQ(summary.at("renderer"), "baked");
+  // The attitude range it reports holds every frame's ground-truth attitude,
+  // and the largest step is one of the steps.
+  const nlohmann::json& att = summary.at("attitude");
+  double largest_step = 0.0;
+  for (size_t i = 0; i < ds.frames.size(); ++i) {
+    const Rigid3d site_from_rover = world.motion().SiteFromRover(ds.frames[i].t);
+    const Eigen::Matrix3d r = site_from_rover.RotationMatrix();
+    const double pitch = std::asin(r(2, 0)) * 180.0 / std::numbers::pi;
+    const double roll = std::atan2(r(2, 1), r(2, 2)) * 180.0 / std::numbers::pi;
+    EXPECT_GE(pitch, att.at("pitch_deg")[0].get<double>() - 1e-9);
+    EXPECT_LE(pitch, att.at("pitch_deg")[1].get<double>() + 1e-9);
+    EXPECT_GE(roll, att.at("roll_deg")[0].get<double>() - 1e-9);
+    EXPECT_LE(roll, att.at("roll_deg")[1].get<double>() + 1e-9);
+    if (i > 0) {
+      const Rigid3d before = world.motion().SiteFromRover(ds.frames[i - 1].t);
+      largest_step = std::max(largest_step, RotationAngle(before.rotation.conjugate() * site_from_rover.rotation));
+    }
+  }
+  EXPECT_NEAR(att.at("max_step_change_deg").get<double>(), largest_step * 180.0 / std::numbers::pi, 1e-6);
   for (const auto& [name, bytes] : Files((*dir_))) {
     EXPECT_EQ(name.find(".tmp"), std::string::npos) << name;
   }
