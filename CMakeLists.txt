@@ -30,8 +30,11 @@ if(TRAVERSE_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
     message(FATAL_ERROR "TRAVERSE_FUZZ needs clang (libFuzzer); configure with the 'test' preset")
   endif()
-  # Coverage instrumentation for the library code the fuzzers drive.
-  add_compile_options(-fsanitize=fuzzer-no-link)
+  # Coverage instrumentation for the library code the fuzzers drive (the
+  # modules traverse_io links; traverse_module adds it to those), not for
+  # every module: instrumenting the estimators too made the sanitizer tests
+  # several times slower for no fuzzing benefit.
+  set(TRAVERSE_FUZZ_MODULES util geometry camera io)
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

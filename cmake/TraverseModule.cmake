@@ -7,12 +7,17 @@
 # when tests are enabled, one GoogleTest program traverse_<name>_test from
 # TESTS, also linked to TEST_DEPS (what only the tests use, e.g. traverse_sim
 # for ground truth: modules above this one). Every test gets
-# TRAVERSE_DATA_DIR in its environment and the label "unit".
+# TRAVERSE_DATA_DIR in its environment and the label "unit". With
+# TRAVERSE_FUZZ, the modules in TRAVERSE_FUZZ_MODULES get libFuzzer's
+# coverage instrumentation.
 function(traverse_module name)
   cmake_parse_arguments(M "" "" "SRCS;DEPS;TESTS;TEST_DEPS" ${ARGN})
   add_library(traverse_${name} STATIC ${M_SRCS})
   target_include_directories(traverse_${name} PUBLIC ${PROJECT_SOURCE_DIR}/src)
   target_link_libraries(traverse_${name} PUBLIC ${M_DEPS})
+  if(TRAVERSE_FUZZ AND name IN_LIST TRAVERSE_FUZZ_MODULES)
+    target_compile_options(traverse_${name} PRIVATE -fsanitize=fuzzer-no-link)
+  endif()
   set_property(GLOBAL APPEND PROPERTY TRAVERSE_MODULES traverse_${name})
   if(TRAVERSE_BUILD_TESTS AND M_TESTS)
     add_executable(traverse_${name}_test ${M_TESTS})

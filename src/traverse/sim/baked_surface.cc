@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <condition_variable>
 #include <limits>
 #include <mutex>
 #include <unordered_map>
@@ -56,8 +57,11 @@ struct BakedSurface::Tile {
   mutable std::atomic<int64_t> last_used{0};
 };
 
+// A tile in the map is null while one thread bakes it; the others wait for
+// it on `baked` instead of baking it too.
 struct BakedSurface::Shard {
   std::mutex mutex;
+  std::condition_variable baked;
   std::unordered_map<uint64_t, std::unique_ptr<Tile>> tiles;
 };
 
@@ -224,16 +228,22 @@ const BakedSurface::Tile* BakedSurface::GetTile(int level, int64_t ti, int64_t t
   Shard& shard = shards_[Mix64(key ^ 0x9e3779b97f4a7c15ULL) % kShards];
   const Tile* tile = nullptr;
   {
-    std::lock_guard<std::mutex> lock(shard.mutex);
-    const auto it = shard.tiles.find(key);
-    if (it != shard.tiles.end()) tile = it->second.get();
+    std::unique_lock<std::mutex> lock(shard.mutex);
+    auto [it, inserted] = shard.tiles.try_emplace(key, nullptr);
+    if (!inserted) {
+      shard.baked.wait(lock, [&] { return shard.tiles.at(key) != nullptr; });
+      tile = shard.tiles.at(key).get();
+    }
   }
-  if (tile == nullptr) {
+  if (tile == nullptr) {  // this thread bakes it
     std::unique_ptr<Tile> built = BuildTile(level, ti, tj);
-    std::lock_guard<std::mutex> lock(shard.mutex);
-    auto [it, inserted] = shard.tiles.try_emplace(key, std::move(built));
-    if (inserted) num_tiles_.fetch_add(1, std::memory_order_relaxed);
-    tile = it->second.get();  // another thread's identical tile if it won the race
+    tile = built.get();
+    {
+      std::lock_guard<std::mutex> lock(shard.mutex);
+      shard.tiles.at(key) = std::move(built);
+    }
+    num_tiles_.fetch_add(1, std::memory_order_relaxed);
+    shard.baked.notify_all();
   }
   tile->last_used.store(clock_, std::memory_order_relaxed);
   lookup.keys[slot] = key;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <numbers>
 #include <optional>
@@ -210,6 +211,15 @@ double SkyRadiance(const Lighting& lighting, const Eigen::Vector3d& dir, uint64_
 
 namespace {
 
+// Calls fn(v) for every row, threads taking interleaved rows (t, t + T, ...)
+// so that the costly ground rows are shared evenly; rows are independent.
+void ForEachRow(int height, int num_threads, const std::function<void(int64_t)>& fn) {
+  const int threads = std::max(1, std::min(ResolveThreadCount(num_threads), height));
+  ParallelFor(0, threads, threads, [&](int64_t t) {
+    for (int64_t v = t; v < height; v += threads) fn(v);
+  });
+}
+
 template <class Geometry>
 RenderedImage RenderWith(const Geometry& geometry, const PinholeCamera& camera, const Rigid3d& site_from_camera,
                          const Lighting& lighting, const RenderOptions& options) {
@@ -222,7 +232,7 @@ RenderedImage RenderWith(const Geometry& geometry, const PinholeCamera& camera, 
   // Pass 1: centre rays.
   std::vector<Sample> centre(static_cast<size_t>(width) * height);
   std::vector<Eigen::Vector2d> normalised(static_cast<size_t>(width) * height);
-  ParallelFor(0, height, options.num_threads, [&](int64_t v) {
+  ForEachRow(height, options.num_threads, [&](int64_t v) {
     Eigen::Vector2d guess = camera.Unproject({0.0, static_cast<double>(v)}).head<2>();
     for (int u = 0; u < width; ++u) {
       const size_t k = static_cast<size_t>(v) * width + u;
@@ -235,7 +245,7 @@ RenderedImage RenderWith(const Geometry& geometry, const PinholeCamera& camera, 
   // Pass 2: supersampling where needed.
   cv::Mat radiance(height, width, CV_32FC1);
   const bool supersample = options.samples_per_pixel == 4;
-  ParallelFor(0, height, options.num_threads, [&](int64_t v) {
+  ForEachRow(height, options.num_threads, [&](int64_t v) {
     float* out = radiance.ptr<float>(static_cast<int>(v));
     for (int u = 0; u < width; ++u) {
       const size_t k = static_cast<size_t>(v) * width + u;
@@ -301,7 +311,7 @@ RenderedImage RenderWith(const Geometry& geometry, const PinholeCamera& camera, 
   result.depth.create(height, width, CV_32FC1);
   const uint64_t frame_seed = HashCoords(options.seed, options.frame);
   const double scale = exposure * options.illumination_gain;
-  ParallelFor(0, height, options.num_threads, [&](int64_t v) {
+  ForEachRow(height, options.num_threads, [&](int64_t v) {
     const float* in = radiance.ptr<float>(static_cast<int>(v));
     uint8_t* out = result.image.ptr<uint8_t>(static_cast<int>(v));
     float* depth = result.depth.ptr<float>(static_cast<int>(v));
