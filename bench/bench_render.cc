@@ -40,6 +40,18 @@ Rigid3d CameraPose(const Surface& s, double x, double y) {
   return Rigid3d(r, Eigen::Vector3d(x, y, s.SmoothHeight(x, y) + 1.0));
 }
 
+// 4096 directions of the camera's ground rays, seeded.
+std::vector<Eigen::Vector3d> GroundRays() {
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> el(-47.7, -0.5), az(-35.0, 35.0);
+  std::vector<Eigen::Vector3d> dirs(4096);
+  for (Eigen::Vector3d& d : dirs) {
+    const double e = el(rng) * std::numbers::pi / 180, a = az(rng) * std::numbers::pi / 180;
+    d = {std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e)};
+  }
+  return dirs;
+}
+
 void BM_Baked(benchmark::State& state) {
   const Terrain terrain(TerrainOptions{});
   const BakedSurface baked(terrain);
@@ -85,13 +97,7 @@ void BM_BakedRay(benchmark::State& state) {
   const Terrain terrain(TerrainOptions{});
   const BakedSurface baked(terrain);
   const Eigen::Vector3d origin(10.0, 0.0, terrain.SmoothHeight(10.0, 0.0) + 1.0);
-  std::mt19937 rng(1);
-  std::uniform_real_distribution<double> el(-47.7, -0.5), az(-35.0, 35.0);
-  std::vector<Eigen::Vector3d> dirs(4096);
-  for (Eigen::Vector3d& d : dirs) {
-    const double e = el(rng) * std::numbers::pi / 180, a = az(rng) * std::numbers::pi / 180;
-    d = {std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e)};
-  }
+  const std::vector<Eigen::Vector3d> dirs = GroundRays();
   const double pixel_angle = std::tan(35.0 * std::numbers::pi / 180) / 320.0;
   for (const Eigen::Vector3d& d : dirs) baked.Intersect(origin, d, 2000.0, pixel_angle);  // bake
   size_t k = 0;
@@ -132,13 +138,7 @@ BENCHMARK(BM_RenderCold)->Arg(640)->Unit(benchmark::kMillisecond)->Iterations(3)
 void BM_IntersectRay(benchmark::State& state) {
   const Terrain terrain(TerrainOptions{});
   const Eigen::Vector3d origin(10.0, 0.0, terrain.SmoothHeight(10.0, 0.0) + 1.0);
-  std::mt19937 rng(1);
-  std::uniform_real_distribution<double> el(-47.7, -0.5), az(-35.0, 35.0);  // the camera's ground rays
-  std::vector<Eigen::Vector3d> dirs(4096);
-  for (Eigen::Vector3d& d : dirs) {
-    const double e = el(rng) * std::numbers::pi / 180, a = az(rng) * std::numbers::pi / 180;
-    d = {std::cos(e) * std::cos(a), std::cos(e) * std::sin(a), std::sin(e)};
-  }
+  const std::vector<Eigen::Vector3d> dirs = GroundRays();
   for (const Eigen::Vector3d& d : dirs) terrain.IntersectRay(origin, d, 2000.0);  // warm the cache
   size_t k = 0;
   for (auto _ : state) benchmark::DoNotOptimize(terrain.IntersectRay(origin, dirs[k++ & 4095], 2000.0));

@@ -169,15 +169,7 @@ void SurfaceWithPlacedRocks::SampleGrid(double x0, double y0, double spacing, in
       for (int i = i0; i <= i1; ++i) {
         const double x = x0 + i * spacing, y = y0 + j * spacing;
         double top = 0.0;
-        if (RockAt(x, y, &top) < 0) continue;
-        const size_t k = static_cast<size_t>(j) * n + i;
-        double h = 0.0;
-        Eigen::Vector2d g;
-        HeightAndGradientAt(x, y, &h, &g);
-        z[k] = static_cast<float>(h);
-        gx[k] = static_cast<float>(g.x());
-        gy[k] = static_cast<float>(g.y());
-        albedo[k] = static_cast<float>(FilteredAlbedo(x, y, spacing));
+        if (RockAt(x, y, &top) >= 0) SampleInto(x, y, spacing, static_cast<size_t>(j) * n + i, z, gx, gy, albedo);
       }
     }
   }

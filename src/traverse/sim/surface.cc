@@ -57,16 +57,20 @@ void Surface::SampleGrid(double x0, double y0, double spacing, int n, float* z, 
     const double y = y0 + j * spacing;
     for (int i = 0; i < n; ++i) {
       const double x = x0 + i * spacing;
-      const size_t k = static_cast<size_t>(j) * n + i;
-      double h = 0.0;
-      Eigen::Vector2d g;
-      HeightAndGradientAt(x, y, &h, &g);
-      z[k] = static_cast<float>(h);
-      gx[k] = static_cast<float>(g.x());
-      gy[k] = static_cast<float>(g.y());
-      albedo[k] = static_cast<float>(FilteredAlbedo(x, y, spacing));
+      SampleInto(x, y, spacing, static_cast<size_t>(j) * n + i, z, gx, gy, albedo);
     }
   }
+}
+
+void Surface::SampleInto(double x, double y, double spacing, size_t k, float* z, float* gx, float* gy,
+                         float* albedo) const {
+  double h = 0.0;
+  Eigen::Vector2d g;
+  HeightAndGradientAt(x, y, &h, &g);
+  z[k] = static_cast<float>(h);
+  gx[k] = static_cast<float>(g.x());
+  gy[k] = static_cast<float>(g.y());
+  albedo[k] = static_cast<float>(FilteredAlbedo(x, y, spacing));
 }
 
 double PlaneSurface::HeightBound(double x0, double y0, double x1, double y1) const {

@@ -8,6 +8,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cstddef>
 #include <optional>
 #include <vector>
 
@@ -96,6 +97,10 @@ class Surface {
   // grid faster, with values independent of how the grid is chosen.
   virtual void SampleGrid(double x0, double y0, double spacing, int n, float* z, float* gx, float* gy,
                           float* albedo) const;
+
+ protected:
+  // One sample of SampleGrid's default, stored at index k.
+  void SampleInto(double x, double y, double spacing, size_t k, float* z, float* gx, float* gy, float* albedo) const;
 };
 
 // A plane z = z0 + gx x + gy y with a smooth, multi-scale albedo pattern:
