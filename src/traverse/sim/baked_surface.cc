@@ -140,7 +140,22 @@ inline double FirstRoot(double a, double b, double c, double len) {
   return -1.0;
 }
 
+// Bilinear interpolation of a tile's samples over the cell whose lower-left
+// sample is k, at (u, v) in [0, 1]².
+inline double Bilinear(const std::array<float, kSamples * kSamples>& a, size_t k, double u, double v) {
+  return (static_cast<double>(a[k]) * (1 - u) + static_cast<double>(a[k + 1]) * u) * (1 - v) +
+         (static_cast<double>(a[k + kSamples]) * (1 - u) + static_cast<double>(a[k + kSamples + 1]) * u) * v;
+}
+
 }  // namespace
+
+// A point's cell: its tile, the index of the cell's lower-left sample and
+// the point's position (u, v) in the cell.
+struct BakedSurface::Cell {
+  const Tile* tile;
+  size_t k;
+  double u, v;
+};
 
 void BakeOptions::Check() const {
   Require(finest_spacing_m >= 1e-4 && finest_spacing_m <= 1.0, "finest_spacing_m",
@@ -285,16 +300,21 @@ void BakedSurface::Trim(int64_t max_bytes) {
   ++clock_;  // invalidates every thread's lookup cache
 }
 
-double BakedSurface::LevelHeight(int level, double x, double y) const {
+BakedSurface::Cell BakedSurface::Locate(int level, double x, double y) const {
   const double h = spacing_[level];
   const double gx = (x - domain_.x_min) / h, gy = (y - domain_.y_min) / h;
   const int64_t ci = static_cast<int64_t>(std::floor(gx)), cj = static_cast<int64_t>(std::floor(gy));
   const int64_t ti = ci / kCells, tj = cj / kCells;
-  const Tile* tile = GetTile(level, ti, tj);
-  const int i = static_cast<int>(ci - ti * kCells), j = static_cast<int>(cj - tj * kCells);
-  const double u = gx - static_cast<double>(ci), v = gy - static_cast<double>(cj);
-  const auto z = [&](int di, int dj) { return static_cast<double>(tile->z[static_cast<size_t>((j + dj) * kSamples + i + di)]); };
-  return z(0, 0) * (1 - u) * (1 - v) + z(1, 0) * u * (1 - v) + z(0, 1) * (1 - u) * v + z(1, 1) * u * v;
+  const int i = std::clamp(static_cast<int>(ci - ti * kCells), 0, kCells - 1);
+  const int j = std::clamp(static_cast<int>(cj - tj * kCells), 0, kCells - 1);
+  return {GetTile(level, ti, tj), static_cast<size_t>(j * kSamples + i),
+          std::clamp(gx - static_cast<double>(ti * kCells + i), 0.0, 1.0),
+          std::clamp(gy - static_cast<double>(tj * kCells + j), 0.0, 1.0)};
+}
+
+double BakedSurface::LevelHeight(int level, double x, double y) const {
+  const Cell c = Locate(level, x, y);
+  return Bilinear(c.tile->z, c.k, c.u, c.v);
 }
 
 // Casts level `level` over [t0, t1]. Returns 1 with *hit (t, level, and the
@@ -342,14 +362,11 @@ int BakedSurface::CastLevel(const Ray& r, int level, double t0, double t1, Hit* 
         hit->t = ca + s;
         if constexpr (!kShadow) {
           const double u = std::clamp(u0 + pu * s, 0.0, 1.0), v = std::clamp(v0 + pv * s, 0.0, 1.0);
-          const auto lerp = [&](const std::array<float, kSamples * kSamples>& a) {
-            return (static_cast<double>(a[k]) * (1 - u) + static_cast<double>(a[k + 1]) * u) * (1 - v) +
-                   (static_cast<double>(a[k + kSamples]) * (1 - u) + static_cast<double>(a[k + kSamples + 1]) * u) * v;
-          };
           hit->level = level;
-          hit->point = Eigen::Vector3d(domain_.x_min + cx0 + u * h, domain_.y_min + cy0 + v * h, lerp(tile->z));
-          hit->normal = Eigen::Vector3d(-lerp(tile->gx), -lerp(tile->gy), 1.0).normalized();
-          hit->albedo = lerp(tile->albedo);
+          hit->point = Eigen::Vector3d(domain_.x_min + cx0 + u * h, domain_.y_min + cy0 + v * h,
+                                       Bilinear(tile->z, k, u, v));
+          hit->normal = Eigen::Vector3d(-Bilinear(tile->gx, k, u, v), -Bilinear(tile->gy, k, u, v), 1.0).normalized();
+          hit->albedo = Bilinear(tile->albedo, k, u, v);
         }
         return true;
       });
@@ -400,25 +417,13 @@ bool BakedSurface::Cast(const Ray& r, double t0, double t1, int min_level, Hit* 
 
 void BakedSurface::Shade(const Ray& r, int level, double t, Hit* hit) const {
   const double x = domain_.x_min + r.ox + r.dx * t, y = domain_.y_min + r.oy + r.dy * t;
-  const double h = spacing_[level];
-  const double gx = (x - domain_.x_min) / h, gy = (y - domain_.y_min) / h;
-  const int64_t ci = static_cast<int64_t>(std::floor(gx)), cj = static_cast<int64_t>(std::floor(gy));
-  const int64_t ti = ci / kCells, tj = cj / kCells;
-  const Tile* tile = GetTile(level, ti, tj);
-  const int i = std::clamp(static_cast<int>(ci - ti * kCells), 0, kCells - 1);
-  const int j = std::clamp(static_cast<int>(cj - tj * kCells), 0, kCells - 1);
-  const double u = std::clamp(gx - static_cast<double>(ti * kCells + i), 0.0, 1.0);
-  const double v = std::clamp(gy - static_cast<double>(tj * kCells + j), 0.0, 1.0);
-  const size_t k = static_cast<size_t>(j * kSamples + i);
-  const auto lerp = [&](const std::array<float, kSamples * kSamples>& a) {
-    return (static_cast<double>(a[k]) * (1 - u) + static_cast<double>(a[k + 1]) * u) * (1 - v) +
-           (static_cast<double>(a[k + kSamples]) * (1 - u) + static_cast<double>(a[k + kSamples + 1]) * u) * v;
-  };
+  const Cell c = Locate(level, x, y);
   hit->t = t;
   hit->level = level;
   hit->point = Eigen::Vector3d(x, y, r.ZAt(t));
-  hit->normal = Eigen::Vector3d(-lerp(tile->gx), -lerp(tile->gy), 1.0).normalized();
-  hit->albedo = lerp(tile->albedo);
+  hit->normal =
+      Eigen::Vector3d(-Bilinear(c.tile->gx, c.k, c.u, c.v), -Bilinear(c.tile->gy, c.k, c.u, c.v), 1.0).normalized();
+  hit->albedo = Bilinear(c.tile->albedo, c.k, c.u, c.v);
 }
 
 namespace {

@@ -122,6 +122,9 @@ class BakedSurface {
  private:
   struct Shard;
   struct Ray;
+  struct Cell;
+  // The cell of level `level` holding (x, y), baking its tile if needed.
+  Cell Locate(int level, double x, double y) const;
   const Tile* GetTile(int level, int64_t ti, int64_t tj) const;
   std::unique_ptr<Tile> BuildTile(int level, int64_t ti, int64_t tj) const;
   float Bound(int grid, int64_t i, int64_t j) const;
