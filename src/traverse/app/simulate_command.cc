@@ -38,6 +38,7 @@ int RunSimulate(int argc, char** argv) {
     if (scenario_name.empty()) throw Error("--scenario", "", "a scenario name (see --list)");
     if (out_dir.empty()) throw Error("--out", "", "an output folder");
     const sim::Scenario scenario = sim::MakeScenario(scenario_name, overrides);
+    options.Check();  // before anything is written
     OpenWorkspace(out_dir, argc, argv);
     const sim::SimulationSummary summary = sim::Simulate(scenario, out_dir, options);
     std::cout << summary.ToJson().dump(2) << "\n";
