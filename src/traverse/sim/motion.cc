@@ -632,8 +632,18 @@ void SpeedProfile::Check() const {
   CheckRange("MotionOptions", "speed.speed_variation_period_s", speed_variation_period_s, 0.0, 1e7, "s", true);
 }
 
+void SuspensionOptions::Check() const {
+  if (kind != SuspensionKind::kGroundNormal && kind != SuspensionKind::kRockerBogie) {
+    throw Error("MotionOptions", "suspension.kind", "ground-normal or rocker-bogie");
+  }
+  CheckRange("MotionOptions", "suspension.footprint_radius_m", footprint_radius_m, 0.0, 5.0, "m");
+  CheckRange("MotionOptions", "suspension.wheelbase_m", wheelbase_m, 0.0, 10.0, "m", true);
+  CheckRange("MotionOptions", "suspension.track_m", track_m, 0.0, 10.0, "m", true);
+}
+
 void MotionOptions::Check() const {
   CheckRange("MotionOptions", "body_height_m", body_height_m, 0.0, 10.0, "m");
+  suspension.Check();
   CheckFinite("MotionOptions", "start_time_s", start_time_s);
   speed.Check();
   slip.Check();
@@ -650,9 +660,88 @@ Eigen::Matrix3d RoverAttitude(double heading_rad, const Eigen::Vector2d& gradien
   return r;
 }
 
+Eigen::Matrix3d RockerBogieAttitude(const Surface& ground, const Eigen::Vector2d& position, double heading_rad,
+                                    const SuspensionOptions& suspension) {
+  const double c = std::cos(heading_rad), s = std::sin(heading_rad);
+  const Eigen::Vector2d forward(c, s), left(-s, c);
+  const double half_l = 0.5 * suspension.wheelbase_m, half_t = 0.5 * suspension.track_m;
+  // Per side: rocker angle (as a slope) and the height of its pivot.
+  double slope[2], pivot[2];
+  for (int side = 0; side < 2; ++side) {
+    const Eigen::Vector2d q = position + (side == 0 ? half_t : -half_t) * left;
+    const Eigen::Vector2d f = q + half_l * forward, r = q - half_l * forward;
+    const double z_front = ground.SmoothHeight(f.x(), f.y());
+    const double z_bogie = 0.5 * (ground.SmoothHeight(q.x(), q.y()) + ground.SmoothHeight(r.x(), r.y()));
+    // Bogie pivot at −L/4, front wheel at +L/2: the rocker spans 3L/4 and its
+    // pivot (at 0) is a third of the way from the bogie pivot.
+    slope[side] = (z_front - z_bogie) / (1.5 * half_l);
+    pivot[side] = z_bogie + slope[side] * 0.5 * half_l;
+  }
+  const double climb = 0.5 * (slope[0] + slope[1]);  // differential: the mean rocker slope
+  const Eigen::Vector3d x = Eigen::Vector3d(c, s, climb).normalized();
+  const Eigen::Vector3d across(left.x() * 2.0 * half_t, left.y() * 2.0 * half_t, pivot[0] - pivot[1]);
+  const Eigen::Vector3d z = x.cross(across).normalized();
+  Eigen::Matrix3d rot;
+  rot.col(0) = x;
+  rot.col(1) = z.cross(x);
+  rot.col(2) = z;
+  return rot;
+}
+
 // ------------------------------------------------------------------ Motion
 
 namespace {
+
+// The ground as the rover's body rides on it: SmoothHeight averaged over
+// the footprint (a disc: the centre and two rings of 8 points). An average
+// of C¹ functions with fixed weights stays C¹, so IMU data stay well
+// defined. Everything else is the base surface's.
+class FootprintGround : public Surface {
+ public:
+  FootprintGround(const Surface& base, double radius_m) : base_(base) {
+    offsets_.push_back({Eigen::Vector2d::Zero(), 1.0});
+    for (int ring = 1; ring <= 2; ++ring) {
+      for (int k = 0; k < 8; ++k) {
+        const double a = (k + 0.5 * (ring - 1)) * std::numbers::pi / 4.0;
+        offsets_.push_back({0.5 * ring * radius_m * Eigen::Vector2d(std::cos(a), std::sin(a)), ring == 1 ? 1.0 : 0.5});
+      }
+    }
+    double total = 0.0;
+    for (const auto& o : offsets_) total += o.second;
+    for (auto& o : offsets_) o.second /= total;
+  }
+  Bounds2d bounds() const override { return base_.bounds(); }
+  double Height(double x, double y) const override { return base_.Height(x, y); }
+  double SmoothHeight(double x, double y) const override {
+    double z = 0.0;
+    for (const auto& [d, w] : offsets_) z += w * base_.SmoothHeight(x + d.x(), y + d.y());
+    return z;
+  }
+  Eigen::Vector2d SmoothGradient(double x, double y) const override {
+    Eigen::Vector2d g = Eigen::Vector2d::Zero();
+    for (const auto& [d, w] : offsets_) g += w * base_.SmoothGradient(x + d.x(), y + d.y());
+    return g;
+  }
+  double Albedo(double x, double y) const override { return base_.Albedo(x, y); }
+
+ private:
+  const Surface& base_;
+  std::vector<std::pair<Eigen::Vector2d, double>> offsets_;
+};
+
+// Where the body rides (`ride`: height, slope) and how it is tilted.
+struct Stance {
+  const Surface* ride = nullptr;    // the footprint-averaged ground, or the surface itself
+  const Surface* ground = nullptr;  // the surface the wheels touch
+  SuspensionOptions suspension;
+
+  Eigen::Matrix3d Attitude(const Eigen::Vector2d& position, double heading, const Eigen::Vector2d& ride_gradient) const {
+    if (suspension.kind == SuspensionKind::kRockerBogie) {
+      return RockerBogieAttitude(*ground, position, heading, suspension);
+    }
+    return RoverAttitude(heading, ride_gradient);
+  }
+};
 
 // Pose, its derivatives along a curve parameter u (path arc length or
 // heading) and what the speed profile needs.
@@ -673,8 +762,8 @@ struct CurveGeometry {
 // horizontal arc length σ, with the 3-D distance D(σ) tabulated.
 class Leg {
  public:
-  Leg(const Surface& surface, double body_height, std::vector<PathPiece> pieces)
-      : surface_(&surface), body_height_(body_height), pieces_(std::move(pieces)) {
+  Leg(const Stance& stance, double body_height, std::vector<PathPiece> pieces)
+      : surface_(stance.ride), stance_(&stance), body_height_(body_height), pieces_(std::move(pieces)) {
     s0_.reserve(pieces_.size());
     for (const PathPiece& p : pieces_) {
       s0_.push_back(length_);
@@ -684,7 +773,7 @@ class Leg {
     cell_ = length_ / cells;
     cum_d_.resize(cells + 1);
     cum_d_[0] = 0.0;
-    const Bounds2d b = surface.bounds();
+    const Bounds2d b = surface_->bounds();
     for (int i = 0; i <= cells; ++i) {
       const Eigen::Vector2d q = At(i * cell_).position;
       if (!b.Contains(q.x(), q.y())) {
@@ -754,7 +843,7 @@ class Leg {
       const Pose2d q = pieces_[piece].At(local + (j - 2) * kPathStep);
       const Eigen::Vector2d g = surface_->SmoothGradient(q.position.x(), q.position.y());
       w[j] = g.x() * std::cos(q.heading) + g.y() * std::sin(q.heading);
-      r[j] = RoverAttitude(q.heading, g);
+      r[j] = stance_->Attitude(q.position, q.heading, g);
       if (j == 2) {
         geo.position2 = q.position;
         geo.heading = q.heading;
@@ -782,6 +871,7 @@ class Leg {
   }
 
   const Surface* surface_;
+  const Stance* stance_;
   double body_height_;
   std::vector<PathPiece> pieces_;
   std::vector<double> s0_;
@@ -811,6 +901,8 @@ struct Phase {
 
 struct Motion::Impl {
   const Surface* surface = nullptr;
+  std::unique_ptr<Surface> footprint;  // when suspension.footprint_radius_m > 0
+  Stance stance;
   Path path;
   MotionOptions options;
   std::vector<Leg> legs;
@@ -826,7 +918,7 @@ struct Motion::Impl {
 
   CurveGeometry TurnGeometry(const Phase& ph, double heading) const {
     std::array<Eigen::Matrix3d, 5> r;
-    for (int j = 0; j < 5; ++j) r[j] = RoverAttitude(heading + (j - 2) * kTurnStep, ph.gradient);
+    for (int j = 0; j < 5; ++j) r[j] = stance.Attitude(ph.point, heading + (j - 2) * kTurnStep, ph.gradient);
     CurveGeometry geo;
     geo.position2 = ph.point;
     geo.heading = heading;
@@ -874,7 +966,7 @@ struct Motion::Impl {
           st.slip = options.slip.SlipAt(ph.point, std::atan(geo.slope), true);
         } else {
           st.site_from_rover =
-              Rigid3d(RoverAttitude(heading, ph.gradient), Eigen::Vector3d(ph.point.x(), ph.point.y(), ph.z));
+              Rigid3d(stance.Attitude(ph.point, heading, ph.gradient), Eigen::Vector3d(ph.point.x(), ph.point.y(), ph.z));
           const double slope = ph.gradient.x() * std::cos(heading) + ph.gradient.y() * std::sin(heading);
           st.slip = options.slip.SlipAt(ph.point, std::atan(slope), false);
         }
@@ -927,10 +1019,17 @@ struct Motion::Impl {
   }
 };
 
-Motion::Motion(const Surface& surface, const Path& path, const MotionOptions& options) {
+Motion::Motion(const Surface& ground, const Path& path, const MotionOptions& options) {
   options.Check();
   auto impl = std::make_shared<Impl>();
-  impl->surface = &surface;
+  impl->surface = &ground;
+  if (options.suspension.footprint_radius_m > 0.0) {
+    impl->footprint = std::make_unique<FootprintGround>(ground, options.suspension.footprint_radius_m);
+  }
+  impl->stance.ground = &ground;
+  impl->stance.ride = impl->footprint ? impl->footprint.get() : &ground;
+  impl->stance.suspension = options.suspension;
+  const Surface& surface = *impl->stance.ride;
   impl->path = path;
   impl->options = options;
   const SpeedProfile& sp = options.speed;
@@ -948,7 +1047,7 @@ Motion::Motion(const Surface& surface, const Path& path, const MotionOptions& op
   bool stopped = false;  // a Path::Stop() since the last move
   auto flush_leg = [&] {
     if (current.empty()) return;
-    impl->legs.emplace_back(surface, options.body_height_m, std::move(current));
+    impl->legs.emplace_back(impl->stance, options.body_height_m, std::move(current));
     current.clear();
     const int leg = static_cast<int>(impl->legs.size()) - 1;
     const double length = impl->legs.back().distance_length();

@@ -19,9 +19,11 @@
 // - Headings are horizontal: the angle of the body x axis projected on the
 //   site x-y plane, counter-clockwise from east [rad], unwrapped (they keep
 //   counting past ±π). Positive turns and curvatures are to the left.
-// - Attitude: body z is the unit normal of the smoothed ground under the
-//   origin, body x the ground tangent in the heading direction (so the rover
-//   never side-slips on a slope), body y = z × x. See RoverAttitude().
+// - Attitude: by default body z is the unit normal of the smoothed ground
+//   under the origin, body x the ground tangent in the heading direction (so
+//   the rover never side-slips on a slope), body y = z × x (RoverAttitude());
+//   a rocker-bogie suspension instead takes the attitude its six wheels
+//   allow (SuspensionOptions). Body x always points along the heading.
 // - Rotations are Eigen (Hamilton) unit quaternions; `site_from_rover`
 //   rotates rover-frame vectors into the site frame. TUM files write them as
 //   qx qy qz qw.
@@ -286,9 +288,40 @@ struct SpeedProfile {
   void Check() const;
 };
 
+// How the body rests on the ground.
+enum class SuspensionKind {
+  // Body z is the normal of the ride ground under the origin (RoverAttitude).
+  kGroundNormal,
+  // A six-wheel rocker-bogie. On each side the front wheel is at +L/2, the
+  // middle at 0 and the rear at −L/2 along the heading (horizontal offsets,
+  // the sides at ±T/2 across it); the wheels touch Surface::SmoothHeight
+  // below them. The bogie pivot rides at the mean of its two wheels, the
+  // rocker joins the front wheel and the bogie pivot, and the body hangs on
+  // the two rockers through a differential: body x climbs at the mean of
+  // the two rocker angles, and the line joining the two rocker pivots (at the
+  // origin's station, a third of the way from the bogie pivot to the front
+  // wheel) lies in the body x-y plane. On a plane this is the plane's own
+  // attitude (as kGroundNormal); over a trough or a bump the body pitches by
+  // the chord its wheels span, not by the slope under its centre.
+  kRockerBogie,
+};
+
+struct SuspensionOptions {
+  SuspensionKind kind = SuspensionKind::kGroundNormal;
+  // The origin's height (and the slope used for distance and slip) follows
+  // Surface::SmoothHeight averaged over a disc of this radius [m] (the
+  // centre and two rings of 8 points), so the body straddles a trough
+  // instead of diving into it; 0: the ground under the origin. In [0, 5].
+  double footprint_radius_m = 0.0;
+  double wheelbase_m = 0.8;  // rocker-bogie L, front to rear axle [m], (0, 10]
+  double track_m = 0.6;      // rocker-bogie T, between wheel centre lines [m], (0, 10]
+  void Check() const;
+};
+
 struct MotionOptions {
   // Height of the rover origin above the smoothed ground, along the vertical [m], [0, 10].
   double body_height_m = 0.0;
+  SuspensionOptions suspension;
   // Time of the start of the motion [s since the dataset epoch], finite.
   double start_time_s = 0.0;
   SpeedProfile speed;
@@ -302,6 +335,12 @@ struct MotionOptions {
 // plane sloping by α along the heading the pitch is exactly α (nose up when
 // climbing); across it the roll is exactly α.
 Eigen::Matrix3d RoverAttitude(double heading_rad, const Eigen::Vector2d& gradient);
+
+// site_from_rover of a rocker-bogie (SuspensionKind::kRockerBogie) with its
+// origin above `position` and horizontal heading `heading_rad`, its wheels
+// on ground.SmoothHeight.
+Eigen::Matrix3d RockerBogieAttitude(const Surface& ground, const Eigen::Vector2d& position, double heading_rad,
+                                    const SuspensionOptions& suspension);
 
 struct RoverState {
   double t = 0.0;

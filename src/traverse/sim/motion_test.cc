@@ -440,6 +440,62 @@ TEST(MotionTest, SlopePitchEqualsSlopeAngleAndZFollowsPlane) {
   }
 }
 
+TEST(MotionTest, RockerBogieOnAPlaneTakesThePlanesAttitude) {
+  const double gx = std::tan(0.2), gy = std::tan(-0.1);
+  const PlaneSurface plane(kBigBounds, 0.3, gx, gy);
+  SuspensionOptions rb;
+  rb.kind = SuspensionKind::kRockerBogie;
+  for (double heading : {0.0, 0.7, 2.5, -1.9}) {
+    const Eigen::Matrix3d a = RockerBogieAttitude(plane, {1.0, -2.0}, heading, rb);
+    EXPECT_LT((a - RoverAttitude(heading, Eigen::Vector2d(gx, gy))).norm(), 1e-12) << heading;
+  }
+}
+
+// z = −d cos²(π y / w) for |y| < w / 2: a trough along x.
+class CrossTrough : public Surface {
+ public:
+  Bounds2d bounds() const override { return kBigBounds; }
+  double Height(double x, double y) const override { return SmoothHeight(x, y); }
+  double SmoothHeight(double, double y) const override {
+    if (std::abs(y) >= 0.5 * kW) return 0.0;
+    const double c = std::cos(std::numbers::pi * y / kW);
+    return -kD * c * c;
+  }
+  Eigen::Vector2d SmoothGradient(double, double y) const override {
+    if (std::abs(y) >= 0.5 * kW) return Eigen::Vector2d::Zero();
+    return {0.0, kD * std::numbers::pi / kW * std::sin(2.0 * std::numbers::pi * y / kW)};
+  }
+  double Albedo(double, double) const override { return 0.2; }
+  static constexpr double kD = 0.3, kW = 1.2;
+};
+
+TEST(MotionTest, RockerBogieSpansATroughInsteadOfDivingIntoIt) {
+  // Driving north across the trough: the point-contact body pitches by the
+  // wall slope (38° here); the rocker-bogie by the chords its wheels span,
+  // exactly as the wheel geometry gives.
+  const CrossTrough trough;
+  SuspensionOptions rb;
+  rb.kind = SuspensionKind::kRockerBogie;
+  rb.wheelbase_m = 0.8;
+  rb.track_m = 0.6;
+  const double heading = std::numbers::pi / 2;
+  double steepest_wall = 0.0, steepest_body = 0.0;
+  for (double y = -1.0; y <= 1.0; y += 0.01) {
+    steepest_wall = std::max(steepest_wall, std::atan(std::abs(trough.SmoothGradient(0.0, y).y())));
+    const Eigen::Matrix3d r = RockerBogieAttitude(trough, {0.0, y}, heading, rb);
+    const double pitch = std::asin(r(2, 0));
+    // Per side, the same chord: front wheel at y + 0.4, bogie pivot at the
+    // mean of the wheels at y and y − 0.4, 0.6 m apart; no roll.
+    const double bogie = 0.5 * (trough.SmoothHeight(0, y) + trough.SmoothHeight(0, y - 0.4));
+    EXPECT_NEAR(std::tan(pitch), (trough.SmoothHeight(0, y + 0.4) - bogie) / 0.6, 1e-12) << y;
+    EXPECT_NEAR(r.col(1).z(), 0.0, 1e-12) << y;
+    EXPECT_NEAR(r.col(0).head<2>().normalized().y(), 1.0, 1e-12);  // body x along the heading
+    steepest_body = std::max(steepest_body, std::abs(pitch));
+  }
+  EXPECT_GT(steepest_wall, 35 * kDeg);
+  EXPECT_LT(steepest_body, 0.75 * steepest_wall);
+}
+
 TEST(MotionTest, DerivativesMatchDifferencesOfThePose) {
   // Velocity, acceleration, angular velocity and angular acceleration agree
   // with 4th-order central differences of the pose itself, on rolling hills
@@ -852,6 +908,28 @@ TEST(ImuTest, StrapdownReproducesGroundTruthOnHills) {
               r.max_attitude_error / kDeg);
   EXPECT_LT(r.max_position_error, 1e-6);         // 1 µm after 60 s
   EXPECT_LT(r.max_velocity_error, 1e-7);         // m/s
+  EXPECT_LT(r.max_attitude_error, 1e-7 * kDeg);
+}
+
+TEST(ImuTest, StrapdownReproducesARockerBogieOnHills) {
+  // The suspension's attitude and the footprint-averaged ride height are
+  // differentiated like the ground itself: the IMU still integrates to the pose.
+  const SinusoidalHills hills;
+  MotionOptions o = Options(0.2, 0.1);
+  o.body_height_m = 0.45;
+  o.suspension.kind = SuspensionKind::kRockerBogie;
+  o.suspension.footprint_radius_m = 0.5;
+  Path p({0.5, -1.0}, 20 * kDeg);
+  p.Straight(3.0).ArcWithTransitions(2.0, 70 * kDeg, 0.5).TurnInPlace(-40 * kDeg).Straight(3.0);
+  const Motion m(hills, p, o);
+  ImuOptions imu;
+  imu.rate_hz = 200.0;
+  imu.rover_from_imu = Rigid3d(ExpSO3(Eigen::Vector3d(0.2, -0.4, 2.0)), Eigen::Vector3d(0.35, -0.2, 0.4));
+  const StrapdownResult r = RunStrapdown(m, imu, 1e9);
+  std::printf("strapdown %.0f s, rocker-bogie on hills: position %.2e m, attitude %.2e deg\n", r.seconds,
+              r.max_position_error, r.max_attitude_error / kDeg);
+  EXPECT_GT(r.seconds, 30.0);
+  EXPECT_LT(r.max_position_error, 1e-5);
   EXPECT_LT(r.max_attitude_error, 1e-7 * kDeg);
 }
 

@@ -65,6 +65,12 @@ Scenario AnalogueBase(const std::string& name, const ScenarioOverrides& o) {
   s.motion.speed.end_dwell_s = 1.0;
   s.motion.slip.base_slip = 0.02;
   s.motion.slip.uphill_slip_per_rad = 0.6;
+  // A six-wheel rocker-bogie, 0.8 m wheelbase on the wheel track; its body
+  // rides at the ground averaged over its footprint.
+  s.motion.suspension.kind = SuspensionKind::kRockerBogie;
+  s.motion.suspension.footprint_radius_m = 0.5;
+  s.motion.suspension.wheelbase_m = 0.8;
+  s.motion.suspension.track_m = s.wheels.track_width_m;
   s.subsurface.seed = o.seed + 303;
   s.gpr.seed = o.seed + 404;
   // The antenna behind the rover, just above the ground, looking down.
@@ -125,9 +131,15 @@ void ScenarioOverrides::Bind(OptionsBinder& b) {
   b.Add("illumination-change", &illumination_change, "illumination_change",
         "per-frame global illumination change, relative amplitude (0.3: +/-30 %)")
       ->default_str("");
+  b.Add("relief", &relief, "relief", "polygon terrain relief: gentle (shallow troughs) or rough (stress case)")
+      ->default_str("");
+  b.Add("rocks", &rocks, "rocks", "polygon terrain rocks: pebbles or boulders (large, sharp, up to 1.2 m)")
+      ->default_str("");
 }
 
 void ScenarioOverrides::Check() const {
+  if (!relief.empty()) ParseEnum(relief, kTerrainReliefNames, "ScenarioOverrides", "relief");
+  if (!rocks.empty()) ParseEnum(rocks, kRockFieldNames, "ScenarioOverrides", "rocks");
   if (max_frames < 0) throw OptionError("ScenarioOverrides", "max_frames", "a non-negative frame limit");
   if (illumination_change >= 0 && !(illumination_change < 0.9)) {
     throw OptionError("ScenarioOverrides", "illumination_change", "a relative amplitude in [0, 0.9)");
@@ -159,7 +171,8 @@ void Scenario::Check() const {
 }
 
 std::vector<std::string> ScenarioNames() {
-  return {"tiny", "lake-orbiter-transect", "mock-rover", "flat-straight", "flat-arc", "target-approach"};
+  return {"tiny",          "lake-orbiter-transect", "lake-orbiter-rough", "lake-orbiter-boulders",
+          "mock-rover",    "flat-straight",         "flat-arc",           "target-approach"};
 }
 
 Scenario MakeScenario(const std::string& name, const ScenarioOverrides& o) {
@@ -181,9 +194,17 @@ Scenario MakeScenario(const std::string& name, const ScenarioOverrides& o) {
     s.with_orbital = true;
     s.orbital.extent = Bounds2d{-10.0, 15.0, -10.0, 10.0};
     s.orbital.margin_m = 2.0;
-  } else if (name == "lake-orbiter-transect") {
+  } else if (name == "lake-orbiter-transect" || name == "lake-orbiter-rough" || name == "lake-orbiter-boulders") {
     s = AnalogueBase(name, o);
-    s.description = "60 m straight transect over polygon terrain, a stereo pair every 0.18 m (as in the field data)";
+    if (name == "lake-orbiter-rough") {
+      ApplyRelief(TerrainRelief::kRough, &s.terrain);
+      s.description = "the 60 m lake transect on rough relief (narrow troughs with walls up to 60 deg): a stress case";
+    } else if (name == "lake-orbiter-boulders") {
+      ApplyRockField(RockField::kBoulders, &s.terrain);
+      s.description = "the 60 m lake transect among large, sharp-shouldered rocks up to 1.2 m with cast shadows";
+    } else {
+      s.description = "60 m straight transect over polygon terrain, a stereo pair every 0.18 m (as in the field data)";
+    }
     ParseResolution(o.resolution, &width, &height);
     s.cameras = DevonStereoRig(width, height);
     s.stereo = StereoPairing{"left", "right"};
@@ -219,6 +240,8 @@ Scenario MakeScenario(const std::string& name, const ScenarioOverrides& o) {
     s.wheels.seed = o.seed + 202;
     s.wheels.wheel_radius_m = 0.1;
     s.wheels.track_width_m = 0.5;
+    // On flat paving the attitude is the ground's under the averaged footprint.
+    s.motion.suspension.footprint_radius_m = 0.5;
     s.cameras = {SideLookingCamera()};
     s.motion.speed.cruise_speed_mps = o.speed_mps > 0 ? o.speed_mps : 0.03;
     s.motion.speed.max_accel_mps2 = 0.02;
@@ -284,6 +307,14 @@ Scenario MakeScenario(const std::string& name, const ScenarioOverrides& o) {
     std::string names;
     for (const std::string& n : ScenarioNames()) names += (names.empty() ? "" : ", ") + n;
     throw Error("--scenario", "", "one of " + names + "; got '" + name + "'");
+  }
+  if (!o.relief.empty() || !o.rocks.empty()) {
+    if (s.terrain.kind != TerrainKind::kPolygons) {
+      throw OptionError("ScenarioOverrides", o.relief.empty() ? "rocks" : "relief",
+                        "a scenario on polygon terrain; " + name + " is on flat ground");
+    }
+    if (!o.relief.empty()) ApplyRelief(ParseEnum(o.relief, kTerrainReliefNames, "ScenarioOverrides", "relief"), &s.terrain);
+    if (!o.rocks.empty()) ApplyRockField(ParseEnum(o.rocks, kRockFieldNames, "ScenarioOverrides", "rocks"), &s.terrain);
   }
   if (o.illumination_change >= 0) s.illumination_change = o.illumination_change;
   s.max_frames = o.max_frames;

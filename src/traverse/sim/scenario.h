@@ -9,6 +9,8 @@
 // Presets (docs/simulate.md):
 //   tiny                   a few metres over polygon terrain, small images: for tests
 //   lake-orbiter-transect  60 m straight over polygon terrain, a stereo pair every 0.18 m
+//   lake-orbiter-rough     the same transect on TerrainRelief::kRough: a stress case
+//   lake-orbiter-boulders  the same transect among large sharp rocks (RockField::kBoulders)
 //   mock-rover             357 m mixed path (straights, arcs, waypoints), a pair every 0.25 m
 //   flat-straight          4 m straight on flat paved ground, side camera, a frame every 1.5 cm
 //   flat-arc               a 90° arc of 2.5 m radius on flat ground, side camera, every 1.5 cm
@@ -57,15 +59,25 @@ struct ScenarioOverrides {
   // Relative amplitude of the per-frame global illumination change (clouds
   // passing), e.g. 0.3 for ±30 %; negative keeps the preset's.
   double illumination_change = -1.0;
+  // Polygon terrain presets (terrain.h) instead of the scenario's own:
+  // relief "gentle" or "rough", rocks "pebbles" or "boulders"; empty keeps
+  // the preset's.
+  std::string relief;
+  std::string rocks;
 
   // Binds --seed, --frames, --resolution, --arc-deg, --arc-radius, --speed,
-  // --fps and --illumination-change.
+  // --fps, --illumination-change, --relief and --rocks.
   void Bind(OptionsBinder& b);
   // Throws OptionError("ScenarioOverrides", field, expectation) for a value
   // out of range (MakeScenario calls it; the preset-specific checks there
   // throw the same).
   void Check() const;
 };
+
+inline const EnumNames<TerrainRelief> kTerrainReliefNames = {{"gentle", TerrainRelief::kGentle},
+                                                              {"rough", TerrainRelief::kRough}};
+inline const EnumNames<RockField> kRockFieldNames = {{"pebbles", RockField::kPebbles},
+                                                     {"boulders", RockField::kBoulders}};
 
 struct Scenario {
   std::string name;
@@ -76,9 +88,6 @@ struct Scenario {
   std::vector<PlacedRock> placed_rocks;  // e.g. the designated target
   Path path;
   MotionOptions motion;
-  // The rover body rests on the smooth ground averaged over a disc of this
-  // radius [m] (its wheelbase), so it straddles narrow troughs.
-  double rover_footprint_radius_m = 0.5;
 
   std::vector<CameraSpec> cameras;
   std::optional<StereoPairing> stereo;

@@ -26,44 +26,6 @@ using Clock = std::chrono::steady_clock;
 
 double Seconds(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); }
 
-// The ground as the rover's body feels it: SmoothHeight averaged over the
-// rover's footprint (a disc of `radius_m`: the centre and two rings of 8
-// points), so a rover straddles a trough instead of diving into it. An
-// average of C¹ functions with fixed weights stays C¹, so IMU data stay well
-// defined. Everything else is the base surface's.
-class FootprintSurface : public Surface {
- public:
-  FootprintSurface(const Surface& base, double radius_m) : base_(base) {
-    offsets_.push_back({Eigen::Vector2d::Zero(), 1.0});
-    for (int ring = 1; ring <= 2; ++ring) {
-      for (int k = 0; k < 8; ++k) {
-        const double a = (k + 0.5 * (ring - 1)) * std::numbers::pi / 4.0;
-        offsets_.push_back({0.5 * ring * radius_m * Eigen::Vector2d(std::cos(a), std::sin(a)), ring == 1 ? 1.0 : 0.5});
-      }
-    }
-    double total = 0.0;
-    for (const auto& o : offsets_) total += o.second;
-    for (auto& o : offsets_) o.second /= total;
-  }
-  Bounds2d bounds() const override { return base_.bounds(); }
-  double Height(double x, double y) const override { return base_.Height(x, y); }
-  double SmoothHeight(double x, double y) const override {
-    double z = 0.0;
-    for (const auto& [d, w] : offsets_) z += w * base_.SmoothHeight(x + d.x(), y + d.y());
-    return z;
-  }
-  Eigen::Vector2d SmoothGradient(double x, double y) const override {
-    Eigen::Vector2d g = Eigen::Vector2d::Zero();
-    for (const auto& [d, w] : offsets_) g += w * base_.SmoothGradient(x + d.x(), y + d.y());
-    return g;
-  }
-  double Albedo(double x, double y) const override { return base_.Albedo(x, y); }
-
- private:
-  const Surface& base_;
-  std::vector<std::pair<Eigen::Vector2d, double>> offsets_;
-};
-
 // Frame times: at every stop when the mast tracks a target (stop-and-go
 // imaging), else by distance or by rate.
 std::vector<double> FrameTimes(const Scenario& s, const Motion& motion) {
@@ -153,9 +115,32 @@ nlohmann::json SimulationSummary::ToJson() const {
           {"gpr_traces", gpr_traces},   {"orbital", orbital},
           {"render_ms_per_image", render_ms_per_image}, {"renderer", renderer}, {"seconds", seconds},
           {"attitude",
-           {{"pitch_deg", {pitch_min_deg, pitch_max_deg}},
-            {"roll_deg", {roll_min_deg, roll_max_deg}},
-            {"max_step_change_deg", max_step_attitude_change_deg}}}};
+           {{"pitch_deg", {attitude.pitch_min_deg, attitude.pitch_max_deg}},
+            {"roll_deg", {attitude.roll_min_deg, attitude.roll_max_deg}},
+            {"max_step_change_deg", attitude.max_step_change_deg}}}};
+}
+
+AttitudeRange MeasureAttitude(const Trajectory& site_from_rover) {
+  AttitudeRange out;
+  if (site_from_rover.empty()) return out;
+  constexpr double kDeg = 180.0 / std::numbers::pi;
+  out.pitch_min_deg = out.roll_min_deg = std::numeric_limits<double>::infinity();
+  out.pitch_max_deg = out.roll_max_deg = -std::numeric_limits<double>::infinity();
+  for (size_t i = 0; i < site_from_rover.size(); ++i) {
+    const Eigen::Matrix3d r = site_from_rover[i].pose.RotationMatrix();
+    const double pitch = std::asin(std::clamp(r(2, 0), -1.0, 1.0)) * kDeg;
+    const double roll = std::atan2(r(2, 1), r(2, 2)) * kDeg;
+    out.pitch_min_deg = std::min(out.pitch_min_deg, pitch);
+    out.pitch_max_deg = std::max(out.pitch_max_deg, pitch);
+    out.roll_min_deg = std::min(out.roll_min_deg, roll);
+    out.roll_max_deg = std::max(out.roll_max_deg, roll);
+    if (i > 0) {
+      out.max_step_change_deg =
+          std::max(out.max_step_change_deg, RotationAngle(site_from_rover[i - 1].pose.rotation.conjugate() *
+                                                          site_from_rover[i].pose.rotation) * kDeg);
+    }
+  }
+  return out;
 }
 
 SimulatedWorld::~SimulatedWorld() = default;
@@ -164,8 +149,7 @@ SimulatedWorld::SimulatedWorld(const Scenario& scenario) : scenario_(scenario) {
   scenario_.Check();
   terrain_ = std::make_unique<Terrain>(scenario_.terrain);
   surface_ = std::make_unique<SurfaceWithPlacedRocks>(*terrain_, scenario_.placed_rocks);
-  footprint_ = std::make_unique<FootprintSurface>(*surface_, scenario_.rover_footprint_radius_m);
-  motion_ = std::make_unique<Motion>(*footprint_, scenario_.path, scenario_.motion);
+  motion_ = std::make_unique<Motion>(*surface_, scenario_.path, scenario_.motion);
   ScenarioGeometry& g = geometry_;
   g.frame_times = FrameTimes(scenario_, *motion_);
   if (g.frame_times.size() < 2) throw Error("scenario " + scenario_.name, "frames", "at least two frames");
@@ -363,26 +347,7 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
   summary.imu_samples = static_cast<int>(ds.imu_samples.size());
   summary.wheel_samples = static_cast<int>(ds.wheel_samples.size());
   summary.render_ms_per_image = images > 0 ? 1000.0 * render_seconds / images : 0.0;
-  {
-    constexpr double kDeg = 180.0 / std::numbers::pi;
-    summary.pitch_min_deg = summary.roll_min_deg = std::numeric_limits<double>::infinity();
-    summary.pitch_max_deg = summary.roll_max_deg = -std::numeric_limits<double>::infinity();
-    for (size_t i = 0; i < n_frames; ++i) {
-      const Eigen::Matrix3d r = geo.site_from_rover[i].pose.RotationMatrix();
-      const double pitch = std::asin(std::clamp(r(2, 0), -1.0, 1.0)) * kDeg;
-      const double roll = std::atan2(r(2, 1), r(2, 2)) * kDeg;
-      summary.pitch_min_deg = std::min(summary.pitch_min_deg, pitch);
-      summary.pitch_max_deg = std::max(summary.pitch_max_deg, pitch);
-      summary.roll_min_deg = std::min(summary.roll_min_deg, roll);
-      summary.roll_max_deg = std::max(summary.roll_max_deg, roll);
-      if (i > 0) {
-        summary.max_step_attitude_change_deg =
-            std::max(summary.max_step_attitude_change_deg,
-                     RotationAngle(geo.site_from_rover[i - 1].pose.rotation.conjugate() *
-                                   geo.site_from_rover[i].pose.rotation) * kDeg);
-      }
-    }
-  }
+  summary.attitude = MeasureAttitude(geo.site_from_rover);
   summary.renderer = EnumName(options.geometry, kRenderGeometryNames);
   summary.seconds = Seconds(t_start, Clock::now());
   WriteJsonFile(out_dir / "truth" / "simulation.json", summary.ToJson());

@@ -39,6 +39,17 @@ struct SimulateOptions {
 inline const EnumNames<RenderGeometry> kRenderGeometryNames = {{"baked", RenderGeometry::kBaked},
                                                                 {"exact", RenderGeometry::kExact}};
 
+// The rover body's attitude over a trajectory (site frame, z up): pitch of
+// the forward axis above the horizontal (nose up positive) and roll about it
+// (left side up positive) [deg], and the largest attitude change between
+// consecutive poses [deg]. Zero for an empty trajectory.
+struct AttitudeRange {
+  double pitch_min_deg = 0.0, pitch_max_deg = 0.0;
+  double roll_min_deg = 0.0, roll_max_deg = 0.0;
+  double max_step_change_deg = 0.0;
+};
+AttitudeRange MeasureAttitude(const Trajectory& site_from_rover);
+
 struct SimulationSummary {
   std::string scenario;
   uint64_t seed = 0;
@@ -52,13 +63,7 @@ struct SimulationSummary {
   bool orbital = false;
   double render_ms_per_image = 0.0;
   std::string renderer;  // "baked" or "exact"
-  // The rover body's attitude over the frames (site frame, z up): pitch of
-  // the forward axis above the horizontal (nose up positive) and roll about
-  // it (left side up positive) [deg], and the largest attitude change
-  // between consecutive frames [deg].
-  double pitch_min_deg = 0.0, pitch_max_deg = 0.0;
-  double roll_min_deg = 0.0, roll_max_deg = 0.0;
-  double max_step_attitude_change_deg = 0.0;
+  AttitudeRange attitude;  // over the frames
   double seconds = 0.0;
   nlohmann::json ToJson() const;
 };
@@ -96,7 +101,6 @@ class SimulatedWorld {
   Scenario scenario_;
   std::unique_ptr<Terrain> terrain_;
   std::unique_ptr<SurfaceWithPlacedRocks> surface_;
-  std::unique_ptr<Surface> footprint_;  // what the rover body rests on
   std::unique_ptr<Motion> motion_;
   ScenarioGeometry geometry_;
 };

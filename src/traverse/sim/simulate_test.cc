@@ -184,24 +184,31 @@ TEST_F(TinySimulation, StereoGeometryIsExact) {
       const Eigen::Vector3d p_right = right_from_left * p_left;
       const auto px = right.intrinsics.Project(p_right);
       if (!px || !right.intrinsics.InImage(*px, 2.0)) continue;
-      // Nearest right pixel's GT depth, back-projected, versus p_right, with
-      // the pixel offset accounted for: compare along the right ray at px.
-      const int ur = static_cast<int>(std::lround(px->x())), vr = static_cast<int>(std::lround(px->y()));
-      const float zr = r.depth.at<float>(vr, ur);
-      if (!std::isfinite(zr)) continue;
-      // Only smooth ground (no depth edge within the pixel neighbourhood).
-      const float zr_next = r.depth.at<float>(vr, ur + 1);
-      if (!std::isfinite(zr_next) || std::abs(zr_next - zr) > 0.01f * zr) continue;
-      const Eigen::Vector3d q_right = zr * right.intrinsics.Unproject(Eigen::Vector2d(ur, vr));
-      const double pixel_footprint = zr / right.intrinsics.fx();  // metres per pixel at that depth
-      worst_m = std::max(worst_m, (q_right - p_right).norm() / (pixel_footprint * std::max(1.0, 1.0)));
+      // The right GT depth at px: inverse depth interpolated bilinearly
+      // between the four pixel centres around it (exact on a plane, where
+      // 1/z is affine in the pixel coordinates), on smooth ground only (no
+      // depth edge among the four).
+      const int u0 = static_cast<int>(std::floor(px->x())), v0 = static_cast<int>(std::floor(px->y()));
+      if (u0 < 0 || v0 < 0 || u0 + 1 >= r.depth.cols || v0 + 1 >= r.depth.rows) continue;
+      const float z00 = r.depth.at<float>(v0, u0), z01 = r.depth.at<float>(v0, u0 + 1);
+      const float z10 = r.depth.at<float>(v0 + 1, u0), z11 = r.depth.at<float>(v0 + 1, u0 + 1);
+      if (!(std::isfinite(z00) && std::isfinite(z01) && std::isfinite(z10) && std::isfinite(z11))) continue;
+      const float lo = std::min({z00, z01, z10, z11}), hi = std::max({z00, z01, z10, z11});
+      if (hi - lo > 0.01f * lo) continue;
+      const double fu = px->x() - u0, fv = px->y() - v0;
+      const double inverse = (1 - fv) * ((1 - fu) / z00 + fu / z01) + fv * ((1 - fu) / z10 + fu / z11);
+      const Eigen::Vector3d q_right = (1.0 / inverse) * right.intrinsics.Unproject(*px);
+      const double pixel_footprint = p_right.z() / right.intrinsics.fx();  // metres per pixel at that depth
+      worst_m = std::max(worst_m, (q_right - p_right).norm() / pixel_footprint);
       ++checked;
     }
   }
   EXPECT_GT(checked, 100);
-  // Within one pixel footprint (the nearest-pixel sampling), i.e. the two GT
-  // depth maps describe the same surface from the calibrated rig.
-  EXPECT_LT(worst_m, 1.5);
+  // Within half a pixel footprint (0.12 measured; the two views take their
+  // level of detail at slightly different ranges), i.e. the two GT depth
+  // maps describe the same surface from the calibrated rig.
+  std::printf("worst %.3f pixel footprints over %d points\n", worst_m, checked);
+  EXPECT_LT(worst_m, 0.5);
 }
 
 // The first two frames of `tiny` (its path truncated to them, so IMU,
@@ -250,6 +257,35 @@ TEST(Scenarios, EveryPresetIsValidAndStaysOnItsTerrain) {
   first.max_frames = 40;
   EXPECT_NEAR(MakeScenario("lake-orbiter-transect", first).path.Length(), 39.5 * 0.18, 1e-9);
   EXPECT_NEAR(MakeScenario("mock-rover", first).path.Length(), 39.5 * 0.25, 0.6);  // may keep a transition whole
+}
+
+// The rover's attitude over the first 120 frames of a scenario (poses
+// only, nothing rendered).
+AttitudeRange FirstFramesAttitude(const std::string& name, uint64_t seed) {
+  ScenarioOverrides o;
+  o.seed = seed;
+  o.max_frames = 120;
+  const SimulatedWorld world(MakeScenario(name, o));
+  return MeasureAttitude(world.geometry().site_from_rover);
+}
+
+TEST(Scenarios, LakeTransectAttitudeIsWhatARoverOnSuchGroundSees) {
+  // Shallow, wide troughs under a rocker-bogie: a steady platform, as on the
+  // real transect (|pitch|, |roll| <= 20°, <= 5° between frames 0.18 m apart).
+  for (uint64_t seed : {1, 2, 3, 4, 5}) {
+    const AttitudeRange a = FirstFramesAttitude("lake-orbiter-transect", seed);
+    std::printf("lake-orbiter-transect seed %d: pitch [%.1f, %.1f] roll [%.1f, %.1f] step %.2f deg\n",
+                static_cast<int>(seed), a.pitch_min_deg, a.pitch_max_deg, a.roll_min_deg, a.roll_max_deg,
+                a.max_step_change_deg);
+    EXPECT_LE(std::max(-a.pitch_min_deg, a.pitch_max_deg), 20.0) << "seed " << seed;
+    EXPECT_LE(std::max(-a.roll_min_deg, a.roll_max_deg), 20.0) << "seed " << seed;
+    EXPECT_LE(a.max_step_change_deg, 5.0) << "seed " << seed;
+  }
+  // The stress case keeps the harsh relief: far larger swings.
+  const AttitudeRange rough = FirstFramesAttitude("lake-orbiter-rough", 1);
+  std::printf("lake-orbiter-rough seed 1: pitch [%.1f, %.1f] roll [%.1f, %.1f] step %.2f deg\n", rough.pitch_min_deg,
+              rough.pitch_max_deg, rough.roll_min_deg, rough.roll_max_deg, rough.max_step_change_deg);
+  EXPECT_GT(rough.max_step_change_deg, 5.0);
 }
 
 TEST(Scenarios, CamerasAreMountedAsSpecified) {

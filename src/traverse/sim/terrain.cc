@@ -293,6 +293,27 @@ Rock ToRock(const Terrain::RockShape& r) {
 // ---------------------------------------------------------------------------
 // Options.
 
+void ApplyRelief(TerrainRelief relief, TerrainOptions* o) {
+  const TerrainOptions defaults;
+  const bool rough = relief == TerrainRelief::kRough;
+  o->trough_depth_min_m = rough ? 0.2 : defaults.trough_depth_min_m;
+  o->trough_depth_max_m = rough ? 0.6 : defaults.trough_depth_max_m;
+  o->trough_width_min_m = rough ? 1.0 : defaults.trough_width_min_m;
+  o->trough_width_max_m = rough ? 3.0 : defaults.trough_width_max_m;
+  o->trough_max_side_slope_deg = rough ? 90.0 : defaults.trough_max_side_slope_deg;
+}
+
+void ApplyRockField(RockField rocks, TerrainOptions* o) {
+  const TerrainOptions defaults;
+  const bool boulders = rocks == RockField::kBoulders;
+  o->rock_diameter_max_m = boulders ? 1.2 : defaults.rock_diameter_max_m;
+  o->rock_size_exponent = boulders ? 2.0 : defaults.rock_size_exponent;
+  o->rock_cover_fraction = boulders ? 0.14 : defaults.rock_cover_fraction;
+  o->rock_height_ratio_min = boulders ? 0.35 : defaults.rock_height_ratio_min;
+  o->rock_height_ratio_max = boulders ? 0.9 : defaults.rock_height_ratio_max;
+  o->rock_plateau_fraction = boulders ? 0.7 : defaults.rock_plateau_fraction;
+}
+
 void TerrainOptions::Check() const {
   const Bounds2d& b = bounds;
   Require(std::isfinite(b.x_min) && std::isfinite(b.x_max) && std::isfinite(b.y_min) && std::isfinite(b.y_max) &&
@@ -321,6 +342,10 @@ void TerrainOptions::Check() const {
           "trough_width_min_m",
           fmt::format("0 < trough_width_min_m <= trough_width_max_m <= polygon_size_m / 2, got {} and {}",
                       trough_width_min_m, trough_width_max_m));
+  Require(trough_max_side_slope_deg > 0.0 && trough_max_side_slope_deg <= 90.0, "trough_max_side_slope_deg",
+          fmt::format("a slope in (0, 90] deg, got {}", trough_max_side_slope_deg));
+  Require(rock_plateau_fraction >= 0.0 && rock_plateau_fraction <= 1.0, "rock_plateau_fraction",
+          fmt::format("a fraction in [0, 1], got {}", rock_plateau_fraction));
   Require(rock_cover_fraction >= 0.0 && rock_cover_fraction <= 0.4, "rock_cover_fraction",
           fmt::format("a fraction in [0, 0.4], got {}", rock_cover_fraction));
   Require(rock_diameter_min_m >= 0.005 && rock_diameter_min_m < rock_diameter_max_m && rock_diameter_max_m <= 4.0,
@@ -626,6 +651,11 @@ void Terrain::BuildPolygons() {
         e.depth = o.trough_depth_min_m + xi * (o.trough_depth_max_m - o.trough_depth_min_m);
         const double width = o.trough_width_min_m + eta * (o.trough_width_max_m - o.trough_width_min_m);
         e.half_width = 0.5 * width;
+        if (o.trough_max_side_slope_deg < 90.0) {
+          // Steepest slope of d (1 − s)²: kTroughK1 d / half width, at s = 1/3.
+          e.depth = std::min(e.depth, std::tan(o.trough_max_side_slope_deg * std::numbers::pi / 180.0) *
+                                          e.half_width / kTroughK1);
+        }
         e.inv_r2 = 1.0 / (e.half_width * e.half_width);
         e.slope = 1.01 * kTroughK1 * e.depth / e.half_width;
         e.curvature = 1.01 * kTroughK2 * e.depth * e.inv_r2;
@@ -849,7 +879,12 @@ void Terrain::AppendCandidates(int size_class, int64_t ci, int64_t cj, std::vect
     // Plateau shapes (large m, sharp shoulders, high curvature) only for
     // larger rocks; cobbles are rounded.
     const int shapes = diameter < 0.06 ? 2 : (diameter < 0.15 ? 3 : 4);
-    r.shape = std::min(shapes - 1, static_cast<int>(shapes * u(6)));
+    if (shapes < 4) {
+      r.shape = std::min(shapes - 1, static_cast<int>(shapes * u(6)));
+    } else {
+      const double rounded = 1.0 - o.rock_plateau_fraction;  // share of m < 3
+      r.shape = u(6) >= rounded ? 3 : std::min(2, static_cast<int>(3.0 * u(6) / rounded));
+    }
     r.tilt_x = static_cast<float>(kRockTiltMax * (2.0 * u(7) - 1.0));
     r.tilt_y = static_cast<float>(kRockTiltMax * (2.0 * u(8) - 1.0));
     double lobe_slope = 0.0, lobe_curv = 0.0;

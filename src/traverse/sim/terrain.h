@@ -18,7 +18,10 @@
 //        (polygon_size_m across); every cell edge e carries a trough of depth
 //        d_e and full width w_e with the C¹ cross-section
 //          v_e(p) = d_e (1 − s)²,  s = (2 dist(p, e) / w_e)²  for s < 1, else 0
-//        (half-depth full width 0.54 w_e). Where troughs meet, T = (Σ v_e⁶)^(1/6),
+//        (half-depth full width 0.54 w_e), d_e capped so that the steepest
+//        side slope, 3.08 d_e / w_e, stays within trough_max_side_slope_deg
+//        (20° by default: the shallow, wide troughs of real polygon terrain;
+//        TerrainRelief::kRough lifts the cap). Where troughs meet, T = (Σ v_e⁶)^(1/6),
 //        a smooth maximum (at most 12 % deeper than the deepest trough).
 //   Height = SmoothHeight + N(x, y) + Σ_k R_k(x, y)
 //     N: fine roughness (fBm, roughness_wavelength_m and finer, millimetres).
@@ -115,10 +118,16 @@ struct TerrainOptions {
   // Polygons (kPolygons).
   double polygon_size_m = 16.0;  // lattice spacing of the Voronoi sites ≈ cell size, in [2, 500]
   double polygon_jitter = 0.3;   // site jitter as a fraction of the spacing, in [0, 0.45]
-  double trough_depth_min_m = 0.2;  // 0 <= min <= max <= 5
-  double trough_depth_max_m = 0.6;
-  double trough_width_min_m = 1.0;  // full width; 0 < min <= max <= polygon_size_m / 2
-  double trough_width_max_m = 3.0;
+  // Troughs as measured in such terrain: shallow and wide (TerrainRelief::kGentle).
+  double trough_depth_min_m = 0.1;  // 0 <= min <= max <= 5
+  double trough_depth_max_m = 0.35;
+  double trough_width_min_m = 3.0;  // full width; 0 < min <= max <= polygon_size_m / 2
+  double trough_width_max_m = 6.0;
+  // Steepest side slope of a trough [deg], in (0, 90]: a trough whose drawn
+  // depth would make its walls steeper (the steepest slope of the profile is
+  // 3.08 d_e / w_e) is made shallower to this slope; 90: no limit. Where
+  // troughs meet, the smooth maximum can be up to ~20 % steeper.
+  double trough_max_side_slope_deg = 20.0;
 
   // Rocks (kPolygons).
   double rock_cover_fraction = 0.08;   // realised fraction of ground under rocks, in [0, 0.4]
@@ -127,6 +136,10 @@ struct TerrainOptions {
   double rock_size_exponent = 2.5;     // b of N(> D) ∝ D^−b, in (0, 6]
   double rock_height_ratio_min = 0.25;  // height / (D / 2); 0 < min <= max <= 1.5
   double rock_height_ratio_max = 0.65;
+  // Fraction of the rocks of D >= 15 cm with the flat-topped profile m = 3
+  // (steep flanks, sharp shoulders, a crisp shadow edge), in [0, 1]; the
+  // rest are shared evenly by the rounder profiles.
+  double rock_plateau_fraction = 0.25;
   double rock_albedo = 0.30;           // median rock albedo, in (0, 1)
   double rock_albedo_spread = 0.35;    // σ of log albedo between rocks, in [0, 2]
 
@@ -152,6 +165,20 @@ struct TerrainOptions {
   // field out of range.
   void Check() const;
 };
+
+// Relief presets for kPolygons.
+enum class TerrainRelief {
+  kGentle,  // the defaults: shallow, wide troughs, side slopes <= 20°
+  kRough,   // narrow deep troughs (0.2–0.6 m deep, 1–3 m wide, walls up to ~60°): a stress case
+};
+// Rock presets for kPolygons.
+enum class RockField {
+  kPebbles,   // the defaults: dense small pebbles and cobbles, up to 0.5 m
+  kBoulders,  // also large, sharp-shouldered rocks up to 1.2 m across with long cast shadows
+};
+// Sets the fields of `options` that the preset governs (and no others).
+void ApplyRelief(TerrainRelief relief, TerrainOptions* options);
+void ApplyRockField(RockField rocks, TerrainOptions* options);
 
 class Terrain : public Surface {
  public:
