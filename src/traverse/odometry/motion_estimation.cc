@@ -44,6 +44,83 @@ double Mahalanobis2(const Eigen::Vector3d& e, const Eigen::Matrix3d& s) {
   return e.dot(w * e);
 }
 
+// The per-point terms of the ML cost in plain scalars: they run for every
+// point of every RANSAC hypothesis and Gauss–Newton iteration, and Eigen's
+// fixed-size products, which an optimising build inlines, stay out-of-line
+// calls under the sanitizers (most of the test suite's time). Same
+// formulas as the Eigen forms, in another summation order.
+
+// A symmetric 3×3 matrix [[xx xy xz] [xy yy yz] [xz yz zz]].
+struct Sym3 {
+  double xx, xy, xz, yy, yz, zz;
+  void Apply(const double v[3], double out[3]) const {
+    out[0] = xx * v[0] + xy * v[1] + xz * v[2];
+    out[1] = xy * v[0] + yy * v[1] + yz * v[2];
+    out[2] = xz * v[0] + yz * v[1] + zz * v[2];
+  }
+};
+
+// A rotation as row-major scalars.
+struct Rotation9 {
+  double m[9];
+  explicit Rotation9(const Eigen::Matrix3d& r) {
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) m[3 * i + j] = r(i, j);
+    }
+  }
+  // R p + t.
+  void Transform(const Eigen::Vector3d& p, const Eigen::Vector3d& t, double out[3]) const {
+    for (int i = 0; i < 3; ++i) out[i] = m[3 * i] * p.x() + m[3 * i + 1] * p.y() + m[3 * i + 2] * p.z() + t[i];
+  }
+  // R S Rᵀ of a symmetric S (all of S read).
+  Sym3 Conjugate(const Eigen::Matrix3d& s) const {
+    const double* c = s.data();  // column-major: c[3 j + k] = S(k, j)
+    double rs[9];                // R S, row-major
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) {
+        rs[3 * i + j] = m[3 * i] * c[3 * j] + m[3 * i + 1] * c[3 * j + 1] + m[3 * i + 2] * c[3 * j + 2];
+      }
+    }
+    const auto at = [&](int i, int j) {
+      return rs[3 * i] * m[3 * j] + rs[3 * i + 1] * m[3 * j + 1] + rs[3 * i + 2] * m[3 * j + 2];
+    };
+    return {at(0, 0), at(0, 1), at(0, 2), at(1, 1), at(1, 2), at(2, 2)};
+  }
+};
+
+// S₁ + S₂ from S₁'s upper triangle.
+inline Sym3 Plus(const Eigen::Matrix3d& s1, const Sym3& s2) {
+  const double* a = s1.data();
+  return {a[0] + s2.xx, a[3] + s2.xy, a[6] + s2.xz, a[4] + s2.yy, a[7] + s2.yz, a[8] + s2.zz};
+}
+
+// InverseSpd3 of a Sym3.
+inline bool InverseSpd3(const Sym3& s, Sym3* inverse) {
+  const double a = s.xx, b = s.xy, c = s.xz, d = s.yy, e = s.yz, f = s.zz;
+  const double m00 = d * f - e * e, m01 = c * e - b * f, m02 = b * e - c * d;
+  const double minor2 = a * d - b * b;
+  const double det = a * m00 + b * m01 + c * m02;
+  if (!(a > 0.0) || !(minor2 > 0.0) || !(det > 0.0) || !std::isfinite(det)) return false;
+  const double k = 1.0 / det;
+  if (!std::isfinite(k)) return false;  // det subnormal
+  *inverse = {m00 * k, m01 * k, m02 * k, (a * f - c * c) * k, (b * c - a * e) * k, minor2 * k};
+  return true;
+}
+
+// εᵀ (Σ₁ + R Σ₂ Rᵀ)⁻¹ ε of one correspondence, ε = p₁ − (R p₂ + t); +infinity
+// where the sum is not positive definite.
+inline double PointCost(const Rotation9& r, const Eigen::Vector3d& t, const Eigen::Vector3d& p1,
+                        const Eigen::Matrix3d& c1, const Eigen::Vector3d& p2, const Eigen::Matrix3d& c2) {
+  double q[3];
+  r.Transform(p2, t, q);
+  const double e[3] = {p1.x() - q[0], p1.y() - q[1], p1.z() - q[2]};
+  Sym3 w;
+  if (!InverseSpd3(Plus(c1, r.Conjugate(c2)), &w)) return kInf;
+  double we[3];
+  w.Apply(e, we);
+  return e[0] * we[0] + e[1] * we[1] + e[2] * we[2];
+}
+
 // Spread of a point set: sqrt of the two largest eigenvalues of its scatter
 // matrix (largest first), about the mean.
 std::pair<double, double> Spread(std::span<const Eigen::Vector3d> points) {
@@ -96,11 +173,8 @@ bool PairIsRigid(const Eigen::Vector3d& p1i, const Eigen::Matrix3d& c1i, const E
 void MahalanobisResiduals(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matrix3d> c1,
                           std::span<const Eigen::Vector3d> p2, std::span<const Eigen::Matrix3d> c2, const Rigid3d& t,
                           std::span<double> residuals) {
-  const Eigen::Matrix3d r = t.RotationMatrix();
-  for (size_t i = 0; i < p1.size(); ++i) {
-    const Eigen::Vector3d e = p1[i] - (r * p2[i] + t.translation);
-    residuals[i] = Mahalanobis2(e, c1[i] + r * c2[i] * r.transpose());
-  }
+  const Rotation9 r(t.RotationMatrix());
+  for (size_t i = 0; i < p1.size(); ++i) residuals[i] = PointCost(r, t.translation, p1[i], c1[i], p2[i], c2[i]);
 }
 
 // Gates every correspondence under `t`: mask[i] = εᵢᵀ Wᵢ εᵢ ≤ threshold.
@@ -130,29 +204,59 @@ bool Linearize(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Matri
                std::span<const Eigen::Vector3d> p2, std::span<const Eigen::Matrix3d> c2,
                const std::vector<bool>& mask, const Rigid3d& t, bool exact_gradient, Matrix6d* h, Vector6d* g,
                double* cost) {
-  const Eigen::Matrix3d r = t.RotationMatrix();
-  h->setZero();
-  g->setZero();
-  *cost = 0.0;
+  const Rotation9 r(t.RotationMatrix());
+  // With ε = p₁ − q, q = R p₂ + t, and left perturbations (δt, δφ): the
+  // Jacobian of q is A = [I | −[q]×], so Aᵀ W A = [[W, −W[q]×], [·, −[q]× W [q]×]]
+  // and Aᵀ W ε = [W ε; q × W ε]. Upper triangle of H, row-major.
+  double hh[6][6] = {};
+  double gg[6] = {};
+  double total = 0.0;
+  const auto cross = [](const double a[3], const double b[3], double out[3]) {
+    out[0] = a[1] * b[2] - a[2] * b[1];
+    out[1] = a[2] * b[0] - a[0] * b[2];
+    out[2] = a[0] * b[1] - a[1] * b[0];
+  };
   for (size_t i = 0; i < p1.size(); ++i) {
     if (!Used(mask, i)) continue;
-    const Eigen::Vector3d q = r * p2[i] + t.translation;
-    const Eigen::Vector3d e = p1[i] - q;
-    const Eigen::Matrix3d s2 = r * c2[i] * r.transpose();
-    Eigen::Matrix3d w;
-    if (!InverseSpd3(c1[i] + s2, &w)) return false;
-    const Eigen::Vector3d we = w * e;
-    Eigen::Matrix<double, 3, 6> a;
-    a.leftCols<3>().setIdentity();
-    a.rightCols<3>() = -Hat(q);
-    const Eigen::Matrix<double, 6, 3> at_w = a.transpose() * w;
-    h->noalias() += at_w * a;
-    g->noalias() += a.transpose() * we;
+    double q[3];
+    r.Transform(p2[i], t.translation, q);
+    const double e[3] = {p1[i].x() - q[0], p1[i].y() - q[1], p1[i].z() - q[2]};
+    const Sym3 s2 = r.Conjugate(c2[i]);
+    Sym3 w;
+    if (!InverseSpd3(Plus(c1[i], s2), &w)) return false;
+    double we[3];
+    w.Apply(e, we);
+    hh[0][0] += w.xx, hh[0][1] += w.xy, hh[0][2] += w.xz, hh[1][1] += w.yy, hh[1][2] += w.yz, hh[2][2] += w.zz;
+    for (int j = 0; j < 3; ++j) {
+      // Column j of W [q]×: W (q × e_j).
+      double qej[3] = {0.0, 0.0, 0.0}, unit[3] = {0.0, 0.0, 0.0}, wq[3], qwq[3];
+      unit[j] = 1.0;
+      cross(q, unit, qej);
+      w.Apply(qej, wq);
+      cross(q, wq, qwq);
+      for (int k = 0; k < 3; ++k) hh[k][3 + j] -= wq[k];
+      for (int k = 0; k <= j; ++k) hh[3 + k][3 + j] -= qwq[k];
+    }
+    double qwe[3];
+    cross(q, we, qwe);
+    for (int k = 0; k < 3; ++k) {
+      gg[k] += we[k];
+      gg[3 + k] += qwe[k];
+    }
     // d(εᵀ W ε)/dφ through W(C): −2 (C Σ₂ Cᵀ w) × w, with w = W ε (header (3)).
-    if (exact_gradient) g->tail<3>() += (s2 * we).cross(we);
-    *cost += e.dot(we);
+    if (exact_gradient) {
+      double s2we[3], extra[3];
+      s2.Apply(we, s2we);
+      cross(s2we, we, extra);
+      for (int k = 0; k < 3; ++k) gg[3 + k] += extra[k];
+    }
+    total += e[0] * we[0] + e[1] * we[1] + e[2] * we[2];
   }
-  *h = 0.5 * (*h + h->transpose());
+  for (int a = 0; a < 6; ++a) {
+    (*g)(a) = gg[a];
+    for (int b = a; b < 6; ++b) (*h)(a, b) = (*h)(b, a) = hh[a][b];
+  }
+  *cost = total;
   return true;
 }
 
@@ -454,11 +558,10 @@ double MotionCost(std::span<const Eigen::Vector3d> p1, std::span<const Eigen::Ma
                   const std::vector<bool>& mask, const Rigid3d& t) {
   CheckSizes(p1.size(), c1.size(), p2.size(), c2.size());
   TRV_CHECK(mask.empty() || mask.size() == p1.size());
-  const Eigen::Matrix3d r = t.RotationMatrix();
+  const Rotation9 r(t.RotationMatrix());
   double cost = 0.0;
   for (size_t i = 0; i < p1.size(); ++i) {
-    if (!Used(mask, i)) continue;
-    cost += Mahalanobis2(p1[i] - (r * p2[i] + t.translation), c1[i] + r * c2[i] * r.transpose());
+    if (Used(mask, i)) cost += PointCost(r, t.translation, p1[i], c1[i], p2[i], c2[i]);
   }
   return cost;
 }
