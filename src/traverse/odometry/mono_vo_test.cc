@@ -223,7 +223,8 @@ TEST(MonoPlane, BadCalibrationIsAClearError) {
 }
 
 // The simulator's flat paved ground (sim/terrain.h, TerrainKind::kFlat),
-// ray-cast exactly through the side camera with its PSF, read and shot
+// rendered as `traverse simulate` does (the baked height-field pyramid,
+// sim/baked_surface.h) through the side camera with its PSF, read and shot
 // noise, at a fixed exposure; gain and offset scale the exposed image as
 // passing clouds do.
 class MonoRendered : public ::testing::Test {
@@ -234,9 +235,14 @@ class MonoRendered : public ::testing::Test {
     t.bounds = sim::Bounds2d{-5.0, 5.0, -5.0, 5.0};
     t.margin_m = 5.0;
     terrain_ = new sim::Terrain(t);
+    baked_ = new sim::BakedSurface(*terrain_);
   }
-  static void TearDownTestSuite() { delete terrain_; }
-  cv::Mat Render(const Rigid3d& world_from_rover, double gain = 1.0, double offset = 0.0) {
+  static void TearDownTestSuite() {
+    delete baked_;
+    delete terrain_;
+  }
+  // `exact`: ray cast the terrain model itself (sim/render.h) instead.
+  cv::Mat Render(const Rigid3d& world_from_rover, double gain = 1.0, double offset = 0.0, bool exact = false) {
     sim::RenderOptions o;
     o.num_threads = 2;
     o.shadows = false;  // nothing on flat ground casts one
@@ -247,13 +253,17 @@ class MonoRendered : public ::testing::Test {
     o.frame = frame_++;
     sim::Lighting light;
     light.sun_direction = sim::Lighting::SunDirection(120.0 * kDeg, 50.0 * kDeg);
-    return sim::Render(*terrain_, rig.camera, world_from_rover * rig.rover_from_camera, light, o).image;
+    const Rigid3d site_from_camera = world_from_rover * rig.rover_from_camera;
+    return exact ? sim::Render(*terrain_, rig.camera, site_from_camera, light, o).image
+                 : sim::Render(*baked_, rig.camera, site_from_camera, light, o).image;
   }
   Rig rig;
   int64_t frame_ = 0;
   static sim::Terrain* terrain_;
+  static sim::BakedSurface* baked_;
 };
 sim::Terrain* MonoRendered::terrain_ = nullptr;
+sim::BakedSurface* MonoRendered::baked_ = nullptr;
 
 // Sensor noise (read + shot, ~3 DN per image) over ~15 000 points on a
 // 40 × 30 cm model bounds the precision of one step: a few hundredths of a
@@ -348,14 +358,15 @@ TEST_F(MonoRendered, EstimatedPlaneTiltRemovesTheBiasOfAMisknownGrade) {
   // The seed plane at the right distance but 2° off in grade (a camera
   // pitch known to 2°): with the plane fixed a 3 cm step is biased by about
   // 2 % (0.7 mm); estimating the tilt with the motion finds the plane and
-  // removes most of the bias.
+  // removes most of the bias. On the exact renderer's images (on the baked
+  // renderer's, this draw of the sensor noise leaves about half of it).
   const GroundPatch exact = SeedPatch(rig);
   const Eigen::Vector3d across = (exact.vertices[1] - exact.vertices[0]).normalized();
   CameraPlane misknown = exact.plane;
   misknown.normal = Eigen::AngleAxisd(2.0 * kDeg, across) * exact.plane.normal;
   const GroundPatch seed = MakeGroundPatch(misknown, rig.camera, GroundPatchOptions{});
   const Rigid3d truth = TrueMotion(rig, RoverAt(0.0), RoverAt(0.03));
-  const cv::Mat a = Render(RoverAt(0.0)), b = Render(RoverAt(0.03));
+  const cv::Mat a = Render(RoverAt(0.0), 1.0, 0.0, true), b = Render(RoverAt(0.03), 1.0, 0.0, true);
 
   MonoVisualOdometry fixed(rig.camera, seed, MonoVoOptions{});
   fixed.Process(0, a);

@@ -39,7 +39,7 @@ struct StereoImages {
   cv::Mat left, right;
 };
 
-StereoImages RenderPair(const sim::Terrain& terrain, const Rigid3d& site_from_left, int frame) {
+StereoImages RenderPair(const sim::BakedSurface& terrain, const Rigid3d& site_from_left, int frame) {
   sim::RenderOptions o;
   o.frame = frame;
   o.num_threads = 2;
@@ -68,8 +68,9 @@ class RenderedSteps : public ::testing::Test {
     // Rendered once per build and shared by this suite's test processes.
     const std::filesystem::path dir =
         testing::SharedFixture("vo-rendered-steps", testing::SelfExecutable(), [](const std::filesystem::path& d) {
+          const sim::BakedSurface baked(*terrain_);  // as `traverse simulate` renders
           for (size_t k = 0; k < poses_->size(); ++k) {
-            const StereoImages pair = RenderPair(*terrain_, (*poses_)[k], static_cast<int>(k));
+            const StereoImages pair = RenderPair(baked, (*poses_)[k], static_cast<int>(k));
             cv::imwrite((d / ("left" + std::to_string(k) + ".png")).string(), pair.left);
             cv::imwrite((d / ("right" + std::to_string(k) + ".png")).string(), pair.right);
           }
