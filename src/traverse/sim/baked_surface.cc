@@ -22,6 +22,10 @@ constexpr int kSamples = kCells + 1;            // per side of a tile
 constexpr int kBlockCells = 4;                  // cells per side of a block
 constexpr int kBlocks = kCells / kBlockCells;   // blocks per side of a tile
 constexpr int kShards = 64;
+// A tile is baked in bands of sample rows, so that threads that need a tile
+// another thread is baking bake its remaining bands instead of waiting.
+constexpr int kBands = 4;
+constexpr int kBandRows[kBands + 1] = {0, 8, 16, 24, kSamples};
 constexpr double kBoundCell[2] = {2.0, 16.0};  // [m]
 // Angular diameter of the sun [rad]: the width of the penumbra per metre
 // between occluder and receiver.
@@ -55,10 +59,17 @@ struct BakedSurface::Tile {
   std::array<float, kBlocks * kBlocks> block_max;
   float max = 0.0f;
   mutable std::atomic<int64_t> last_used{0};
+  // Baking: the next band to claim, bands finished, and whether the maxima
+  // are in (set under the shard's mutex).
+  int level = 0;
+  int64_t ti = 0, tj = 0;
+  std::atomic<int> next_band{0}, bands_done{0};
+  bool ready = false;
 };
 
-// A tile in the map is null while one thread bakes it; the others wait for
-// it on `baked` instead of baking it too.
+// A tile enters the map unbaked; every thread that needs it before it is
+// ready claims and bakes its remaining bands, then waits on `baked` for the
+// last band's baker to finish it.
 struct BakedSurface::Shard {
   std::mutex mutex;
   std::condition_variable baked;
@@ -120,6 +131,21 @@ inline bool Walk(const R& r, double t0, double t1, double x0, double y0, double 
     }
     ta = tb;
   }
+}
+
+// Narrows [*a, *b] to where the ray is at or below height `bound` (the
+// part of a cell where it can meet a surface the bound holds); false if
+// nothing remains. Exact: z(t) is linear along the ray.
+template <class R>
+inline bool BelowBound(const R& r, double bound, double* a, double* b) {
+  if (r.dz < 0.0) {
+    *a = std::max(*a, (bound - r.oz) / r.dz);
+  } else if (r.dz > 0.0) {
+    *b = std::min(*b, (bound - r.oz) / r.dz);
+  } else if (r.oz > bound) {
+    return false;
+  }
+  return *b >= *a;
 }
 
 // Smallest s in [0, len] with A s² + B s + C <= 0, given C > 0; or -1.
@@ -208,12 +234,27 @@ float BakedSurface::Bound(int grid, int64_t i, int64_t j) const {
   return b;
 }
 
-std::unique_ptr<BakedSurface::Tile> BakedSurface::BuildTile(int level, int64_t ti, int64_t tj) const {
-  auto tile = std::make_unique<Tile>();
-  const double h = spacing_[level];
-  surface_.SampleGrid(domain_.x_min + static_cast<double>(ti * kCells) * h,
-                      domain_.y_min + static_cast<double>(tj * kCells) * h, h, kSamples, tile->z.data(),
-                      tile->gx.data(), tile->gy.data(), tile->albedo.data());
+bool BakedSurface::BakeBands(Tile* tile) const {
+  const double h = spacing_[tile->level];
+  const double x0 = domain_.x_min + static_cast<double>(tile->ti * kCells) * h;
+  const double y0 = domain_.y_min + static_cast<double>(tile->tj * kCells) * h;
+  bool finished = false;
+  for (int band = tile->next_band.fetch_add(1, std::memory_order_relaxed); band < kBands;
+       band = tile->next_band.fetch_add(1, std::memory_order_relaxed)) {
+    const int j0 = kBandRows[band], rows = kBandRows[band + 1] - j0;
+    const size_t k0 = static_cast<size_t>(j0) * kSamples;
+    surface_.SampleGrid(x0, y0 + static_cast<double>(j0) * h, h, kSamples, rows, tile->z.data() + k0,
+                        tile->gx.data() + k0, tile->gy.data() + k0, tile->albedo.data() + k0);
+    // acq_rel: the thread finishing the last band sees every band's samples.
+    if (tile->bands_done.fetch_add(1, std::memory_order_acq_rel) + 1 == kBands) {
+      FinishTile(tile);
+      finished = true;
+    }
+  }
+  return finished;
+}
+
+void BakedSurface::FinishTile(Tile* tile) const {
   const float zmax = *std::max_element(tile->z.begin(), tile->z.end());
   tile->max = zmax;
   for (int bj = 0; bj < kBlocks; ++bj) {
@@ -227,7 +268,6 @@ std::unique_ptr<BakedSurface::Tile> BakedSurface::BuildTile(int level, int64_t t
       tile->block_max[static_cast<size_t>(bj * kBlocks + bi)] = m;
     }
   }
-  return tile;
 }
 
 const BakedSurface::Tile* BakedSurface::GetTile(int level, int64_t ti, int64_t tj) const {
@@ -241,24 +281,32 @@ const BakedSurface::Tile* BakedSurface::GetTile(int level, int64_t ti, int64_t t
   const size_t slot = static_cast<size_t>(Mix64(key) & (TileLookup::kEntries - 1));
   if (lookup.keys[slot] == key) return lookup.tiles[slot];
   Shard& shard = shards_[Mix64(key ^ 0x9e3779b97f4a7c15ULL) % kShards];
-  const Tile* tile = nullptr;
+  Tile* tile = nullptr;
+  bool ready = false;
   {
-    std::unique_lock<std::mutex> lock(shard.mutex);
+    std::lock_guard<std::mutex> lock(shard.mutex);
     auto [it, inserted] = shard.tiles.try_emplace(key, nullptr);
-    if (!inserted) {
-      shard.baked.wait(lock, [&] { return shard.tiles.at(key) != nullptr; });
-      tile = shard.tiles.at(key).get();
+    if (inserted) {
+      it->second = std::make_unique<Tile>();
+      it->second->level = level;
+      it->second->ti = ti;
+      it->second->tj = tj;
+      num_tiles_.fetch_add(1, std::memory_order_relaxed);
     }
+    tile = it->second.get();  // stable: the map owns tiles by pointer
+    ready = tile->ready;
   }
-  if (tile == nullptr) {  // this thread bakes it
-    std::unique_ptr<Tile> built = BuildTile(level, ti, tj);
-    tile = built.get();
-    {
-      std::lock_guard<std::mutex> lock(shard.mutex);
-      shard.tiles.at(key) = std::move(built);
+  if (!ready) {
+    if (BakeBands(tile)) {
+      {
+        std::lock_guard<std::mutex> lock(shard.mutex);
+        tile->ready = true;
+      }
+      shard.baked.notify_all();
+    } else {
+      std::unique_lock<std::mutex> lock(shard.mutex);
+      shard.baked.wait(lock, [&] { return tile->ready; });
     }
-    num_tiles_.fetch_add(1, std::memory_order_relaxed);
-    shard.baked.notify_all();
   }
   tile->last_used.store(clock_, std::memory_order_relaxed);
   lookup.keys[slot] = key;
@@ -330,10 +378,10 @@ int BakedSurface::CastLevel(const Ray& r, int level, double t0, double t1, Hit* 
   Walk(r, t0, t1, 0.0, 0.0, tile_size, ntx, nty, [&](int64_t ti, int64_t tj, double ta, double tb) {
     const Tile* tile = GetTile(level, ti, tj);
     const double tx0 = static_cast<double>(ti) * tile_size, ty0 = static_cast<double>(tj) * tile_size;
-    if (std::min(r.ZAt(ta), r.ZAt(tb)) > tile->max) return false;
+    if (!BelowBound(r, tile->max, &ta, &tb)) return false;
     return Walk(r, ta, tb, tx0, ty0, kBlockCells * h, kBlocks, kBlocks,
                 [&](int64_t bi, int64_t bj, double ba, double bb) {
-      if (std::min(r.ZAt(ba), r.ZAt(bb)) > tile->block_max[static_cast<size_t>(bj * kBlocks + bi)]) return false;
+      if (!BelowBound(r, tile->block_max[static_cast<size_t>(bj * kBlocks + bi)], &ba, &bb)) return false;
       const double bx0 = tx0 + static_cast<double>(bi * kBlockCells) * h;
       const double by0 = ty0 + static_cast<double>(bj * kBlockCells) * h;
       return Walk(r, ba, bb, bx0, by0, h, kBlockCells, kBlockCells, [&](int64_t ci, int64_t cj, double ca, double cb) {
@@ -384,10 +432,10 @@ bool BakedSurface::Cast(const Ray& r, double t0, double t1, int min_level, Hit* 
   };
   return Walk(r, t0, t1, 0.0, 0.0, kBoundCell[1], bound_nx_[1], bound_ny_[1],
               [&](int64_t i1, int64_t j1, double a1, double b1) {
-    if (std::min(r.ZAt(a1), r.ZAt(b1)) > Bound(1, i1, j1)) return false;
+    if (!BelowBound(r, Bound(1, i1, j1), &a1, &b1)) return false;
     return Walk(r, a1, b1, 0.0, 0.0, kBoundCell[0], bound_nx_[0], bound_ny_[0],
                 [&](int64_t i0, int64_t j0, double a0, double b0) {
-      if (std::min(r.ZAt(a0), r.ZAt(b0)) > Bound(0, i0, j0)) return false;
+      if (!BelowBound(r, Bound(0, i0, j0), &a0, &b0)) return false;
       double a = a0;
       while (a < b0) {
         int level = level_at(a);

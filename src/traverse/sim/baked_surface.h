@@ -126,7 +126,10 @@ class BakedSurface {
   // The cell of level `level` holding (x, y), baking its tile if needed.
   Cell Locate(int level, double x, double y) const;
   const Tile* GetTile(int level, int64_t ti, int64_t tj) const;
-  std::unique_ptr<Tile> BuildTile(int level, int64_t ti, int64_t tj) const;
+  // Bakes the bands of `tile` no thread has claimed yet; true if this call
+  // finished the tile (its last band and its maxima).
+  bool BakeBands(Tile* tile) const;
+  void FinishTile(Tile* tile) const;
   float Bound(int grid, int64_t i, int64_t j) const;
   // Walks [t0, t1] of the ray over level `level` (or coarser with distance for
   // shadows); returns the hit distance, or a negative value.

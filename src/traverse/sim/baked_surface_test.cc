@@ -195,7 +195,7 @@ TEST(BakedSurface, TerrainSampleGridMatchesPointSamples) {
   constexpr int n = 33;
   for (const double spacing : {0.004, 0.0625, 0.125, 0.25, 1.0}) {
     std::vector<float> z(n * n), gx(n * n), gy(n * n), albedo(n * n);
-    terrain.SampleGrid(11.3, -4.7, spacing, n, z.data(), gx.data(), gy.data(), albedo.data());
+    terrain.SampleGrid(11.3, -4.7, spacing, n, n, z.data(), gx.data(), gy.data(), albedo.data());
     for (int k = 0; k < n * n; k += 7) {
       const double x = 11.3 + (k % n) * spacing, y = -4.7 + (k / n) * spacing;
       double h = 0.0;
@@ -211,6 +211,18 @@ TEST(BakedSurface, TerrainSampleGridMatchesPointSamples) {
       EXPECT_NEAR(gx[static_cast<size_t>(k)], g.x(), 1e-4 * (1 + std::abs(g.x())));
       EXPECT_NEAR(gy[static_cast<size_t>(k)], g.y(), 1e-4 * (1 + std::abs(g.y())));
       EXPECT_NEAR(albedo[static_cast<size_t>(k)], terrain.FilteredAlbedo(x, y, spacing), 1e-6);
+    }
+    // A band of rows sampled on its own (as the baker's threads do) gives
+    // those rows of the whole grid (to the rounding of its origin).
+    constexpr int j0 = 9, rows = 11;
+    std::vector<float> bz(n * rows), bgx(n * rows), bgy(n * rows), ba(n * rows);
+    terrain.SampleGrid(11.3, -4.7 + j0 * spacing, spacing, n, rows, bz.data(), bgx.data(), bgy.data(), ba.data());
+    for (int k = 0; k < n * rows; ++k) {
+      const size_t whole = static_cast<size_t>(j0 * n + k);
+      ASSERT_NEAR(bz[static_cast<size_t>(k)], z[whole], 1e-6) << spacing << " " << k;
+      ASSERT_NEAR(bgx[static_cast<size_t>(k)], gx[whole], 1e-4 * (1 + std::abs(gx[whole])));
+      ASSERT_NEAR(bgy[static_cast<size_t>(k)], gy[whole], 1e-4 * (1 + std::abs(gy[whole])));
+      ASSERT_NEAR(ba[static_cast<size_t>(k)], albedo[whole], 1e-6);
     }
   }
 }

@@ -156,20 +156,20 @@ double SurfaceWithPlacedRocks::HeightBound(double x0, double y0, double x1, doub
   return z;
 }
 
-void SurfaceWithPlacedRocks::SampleGrid(double x0, double y0, double spacing, int n, float* z, float* gx, float* gy,
-                                        float* albedo) const {
-  base_.SampleGrid(x0, y0, spacing, n, z, gx, gy, albedo);
+void SurfaceWithPlacedRocks::SampleGrid(double x0, double y0, double spacing, int nx, int ny, float* z, float* gx,
+                                        float* gy, float* albedo) const {
+  base_.SampleGrid(x0, y0, spacing, nx, ny, z, gx, gy, albedo);
   for (const PlacedRock& r : rocks_) {
     const double reach = std::max(r.semi_axis_a_m, r.semi_axis_b_m);
     const int i0 = std::max(0, static_cast<int>(std::floor((r.center.x() - reach - x0) / spacing)));
-    const int i1 = std::min(n - 1, static_cast<int>(std::ceil((r.center.x() + reach - x0) / spacing)));
+    const int i1 = std::min(nx - 1, static_cast<int>(std::ceil((r.center.x() + reach - x0) / spacing)));
     const int j0 = std::max(0, static_cast<int>(std::floor((r.center.y() - reach - y0) / spacing)));
-    const int j1 = std::min(n - 1, static_cast<int>(std::ceil((r.center.y() + reach - y0) / spacing)));
+    const int j1 = std::min(ny - 1, static_cast<int>(std::ceil((r.center.y() + reach - y0) / spacing)));
     for (int j = j0; j <= j1; ++j) {
       for (int i = i0; i <= i1; ++i) {
         const double x = x0 + i * spacing, y = y0 + j * spacing;
         double top = 0.0;
-        if (RockAt(x, y, &top) >= 0) SampleInto(x, y, spacing, static_cast<size_t>(j) * n + i, z, gx, gy, albedo);
+        if (RockAt(x, y, &top) >= 0) SampleInto(x, y, spacing, static_cast<size_t>(j) * nx + i, z, gx, gy, albedo);
       }
     }
   }

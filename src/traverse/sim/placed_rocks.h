@@ -41,7 +41,7 @@ class SurfaceWithPlacedRocks : public Surface {
   Bounds2d Domain() const override { return base_.Domain(); }
   double HeightBound(double x0, double y0, double x1, double y1) const override;
   // The base's grid, with the samples under a placed rock's footprint taken from this surface.
-  void SampleGrid(double x0, double y0, double spacing, int n, float* z, float* gx, float* gy,
+  void SampleGrid(double x0, double y0, double spacing, int nx, int ny, float* z, float* gx, float* gy,
                   float* albedo) const override;
 
   const std::vector<PlacedRock>& placed_rocks() const { return rocks_; }

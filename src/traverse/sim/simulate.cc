@@ -18,6 +18,7 @@
 #include "traverse/util/log.h"
 #include "traverse/util/progress.h"
 #include "traverse/util/random.h"
+#include "traverse/util/thread_pool.h"
 
 namespace traverse::sim {
 namespace {
@@ -228,6 +229,7 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
   }
   std::filesystem::create_directories(out_dir / "truth");
 
+  const int threads = ResolveThreadCount(options.num_threads);
   Progress progress("rendering " + s.name, static_cast<int64_t>(n_frames),
                     options.progress ? Progress::Mode::kAuto : Progress::Mode::kSilent);
   double render_seconds = 0.0;
@@ -245,14 +247,28 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
     frame.mast_elevation_rad = geo.mast_elevation_rad[i];
     const auto [gain, offset] = Illumination(s, frame.index);
     const std::string file = fmt::format("{:06d}.png", i);
-    for (size_t c = 0; c < s.cameras.size(); ++c) {
-      const CameraSpec& cam = s.cameras[c];
+    // The frame's cameras render concurrently, the threads shared among
+    // them (they see much the same ground, so the pyramid's tiles are shared
+    // too); each image is a function of its own options only.
+    // (Only when every camera gets its own share: three mast cameras on two
+    // threads render one after the other on both.)
+    const int cameras = static_cast<int>(s.cameras.size());
+    const int workers = cameras <= threads ? cameras : 1;
+    const int per_image = threads / workers;
+    std::vector<RenderedImage> rendered(s.cameras.size());
+    const auto t0 = Clock::now();
+    ParallelFor(0, cameras, workers, [&](int64_t c) {
+      const CameraSpec& cam = s.cameras[static_cast<size_t>(c)];
       const Rigid3d site_from_camera =
           world.SiteFromCamera(cam, geo.site_from_rover[i].pose, frame.mast_azimuth_rad, frame.mast_elevation_rad);
-      const RenderOptions frame_render = FrameRenderOptions(s, exposure_dn, frame.index, c, options.num_threads);
-      const auto t0 = Clock::now();
-      const RenderedImage img = render(cam.intrinsics, site_from_camera, frame_render);
-      render_seconds += Seconds(t0, Clock::now());
+      rendered[static_cast<size_t>(c)] =
+          render(cam.intrinsics, site_from_camera,
+                 FrameRenderOptions(s, exposure_dn, frame.index, static_cast<size_t>(c), per_image));
+    });
+    render_seconds += Seconds(t0, Clock::now());
+    for (size_t c = 0; c < s.cameras.size(); ++c) {
+      const CameraSpec& cam = s.cameras[c];
+      const RenderedImage& img = rendered[c];
       ++images;
       WriteImage(out_dir / cam.name / file, img.image);
       if (options.write_depth) {

@@ -51,13 +51,13 @@ void Surface::HeightAndGradientAt(double x, double y, double* z, Eigen::Vector2d
   *gradient = Eigen::Vector2d(-n.x() / nz, -n.y() / nz);
 }
 
-void Surface::SampleGrid(double x0, double y0, double spacing, int n, float* z, float* gx, float* gy,
+void Surface::SampleGrid(double x0, double y0, double spacing, int nx, int ny, float* z, float* gx, float* gy,
                          float* albedo) const {
-  for (int j = 0; j < n; ++j) {
+  for (int j = 0; j < ny; ++j) {
     const double y = y0 + j * spacing;
-    for (int i = 0; i < n; ++i) {
+    for (int i = 0; i < nx; ++i) {
       const double x = x0 + i * spacing;
-      SampleInto(x, y, spacing, static_cast<size_t>(j) * n + i, z, gx, gy, albedo);
+      SampleInto(x, y, spacing, static_cast<size_t>(j) * nx + i, z, gx, gy, albedo);
     }
   }
 }

@@ -91,11 +91,12 @@ class Surface {
   // Height and its gradient (dz/dx, dz/dy) at (x, y); by default from
   // Height() and Normal().
   virtual void HeightAndGradientAt(double x, double y, double* z, Eigen::Vector2d* gradient) const;
-  // n × n samples at (x0 + i spacing, y0 + j spacing), row-major j n + i:
+  // nx × ny samples at (x0 + i spacing, y0 + j spacing), row-major j nx + i:
   // height, gradient and FilteredAlbedo(x, y, spacing). By default from
   // HeightAndGradientAt and FilteredAlbedo; a surface may answer a whole
-  // grid faster, with values independent of how the grid is chosen.
-  virtual void SampleGrid(double x0, double y0, double spacing, int n, float* z, float* gx, float* gy,
+  // grid faster, with values independent of how the grid is chosen (so a
+  // grid may be sampled in bands of rows by several threads).
+  virtual void SampleGrid(double x0, double y0, double spacing, int nx, int ny, float* z, float* gx, float* gy,
                           float* albedo) const;
 
  protected:

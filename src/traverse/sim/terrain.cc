@@ -1564,34 +1564,96 @@ void Terrain::HeightAndGradientAt(double x, double y, double* z, Eigen::Vector2d
   *gradient = s.gradient;
 }
 
-void Terrain::SampleGrid(double x0, double y0, double spacing, int n, float* z, float* gx, float* gy,
+void Terrain::SampleGrid(double x0, double y0, double spacing, int nx, int ny, float* z, float* gx, float* gy,
                          float* albedo) const {
-  if (spacing < 1.0 / 16.0 || options_.kind != TerrainKind::kPolygons || rock_density_ <= 0.0) {
-    Surface::SampleGrid(x0, y0, spacing, n, z, gx, gy, albedo);
+  if (options_.kind != TerrainKind::kPolygons) {
+    Surface::SampleGrid(x0, y0, spacing, nx, ny, z, gx, gy, albedo);
     return;
   }
-  const double span = (n - 1) * spacing;
+  const double fp = std::max(spacing, 1e-5);
+  if (spacing < 1.0 / 16.0) {
+    // As HeightAndGradient and PolygonAlbedo sample by sample, sharing the
+    // tile lookup and the trough field between height and albedo.
+    for (int j = 0; j < ny; ++j) {
+      const double y = y0 + j * spacing;
+      for (int i = 0; i < nx; ++i) {
+        const double x = x0 + i * spacing;
+        const size_t k = static_cast<size_t>(j) * nx + i;
+        const int64_t ti = static_cast<int64_t>(std::floor((x - x0_) / kTileSize));
+        const int64_t tj = static_cast<int64_t>(std::floor((y - y0_) / kTileSize));
+        NoiseSample s = Undulation(x, y);
+        double trough = 0.0;
+        const RockShape* rock = nullptr;
+        double rock_height = 0.0;
+        const Tile* tile = nullptr;
+        const Bin* bin = nullptr;
+        if (ti >= 0 && tj >= 0 && ti < num_tiles_x_ && tj < num_tiles_y_) {
+          tile = GetTile(ti, tj);
+          const int bi = std::clamp(static_cast<int>(std::floor((x - tile->x0) / kBinSize)), 0, kBinsPerTile - 1);
+          const int bj = std::clamp(static_cast<int>(std::floor((y - tile->y0) / kBinSize)), 0, kBinsPerTile - 1);
+          bin = &tile->bins[static_cast<size_t>(bj * kBinsPerTile + bi)];
+        }
+        // Outside the tiles Evaluate takes the troughs; inside, T is exactly 0
+        // in a bin no trough reaches.
+        if (bin == nullptr || bin->troughs) {
+          const NoiseSample t = TroughField(x, y);
+          s.value -= t.value;
+          s.gradient -= t.gradient;
+          trough = t.value;
+        }
+        const NoiseSample n = roughness_.ValueAndGradient(x, y);
+        s.value += n.value;
+        s.gradient += n.gradient;
+        if (bin != nullptr) {
+          for (uint32_t q = 0; q < bin->count; ++q) {
+            const RockShape& r = tile->rocks[tile->bin_rocks[bin->begin + q]];
+            NoiseSample add;
+            if (AddRock(r, x, y, &add)) {
+              s.value += add.value;
+              s.gradient += add.gradient;
+              if (add.value > 0.0) {
+                rock = &r;
+                rock_height = add.value;
+              }
+              break;  // rocks do not overlap
+            }
+          }
+        }
+        z[k] = static_cast<float>(s.value);
+        gx[k] = static_cast<float>(s.gradient.x());
+        gy[k] = static_cast<float>(s.gradient.y());
+        albedo[k] = static_cast<float>(std::clamp(PolygonAlbedoWithRock(x, y, fp, rock, rock_height, trough), 0.0, 1.0));
+      }
+    }
+    return;
+  }
+  if (rock_density_ <= 0.0) {
+    Surface::SampleGrid(x0, y0, spacing, nx, ny, z, gx, gy, albedo);
+    return;
+  }
+  const double span_x = (nx - 1) * spacing, span_y = (ny - 1) * spacing;
   // Grids coarser than the largest rock sample the rock-free ground: a rock
   // there is smaller than a texel (point samples of it would only alias).
-  const std::vector<RockShape> rocks =
-      spacing <= options_.rock_diameter_max_m ? GenerateRocks(x0, y0, x0 + span, y0 + span) : std::vector<RockShape>{};
+  const std::vector<RockShape> rocks = spacing <= options_.rock_diameter_max_m
+                                           ? GenerateRocks(x0, y0, x0 + span_x, y0 + span_y)
+                                           : std::vector<RockShape>{};
   // Each sample's candidate rocks: those whose bounding circle reaches it.
-  std::vector<std::vector<uint32_t>> at(static_cast<size_t>(n) * n);
+  std::vector<std::vector<uint32_t>> at(static_cast<size_t>(nx) * ny);
   for (size_t k = 0; k < rocks.size(); ++k) {
     const RockShape& r = rocks[k];
     const int i0 = std::max(0, static_cast<int>(std::ceil((r.cx - r.reach - x0) / spacing)));
-    const int i1 = std::min(n - 1, static_cast<int>(std::floor((r.cx + r.reach - x0) / spacing)));
+    const int i1 = std::min(nx - 1, static_cast<int>(std::floor((r.cx + r.reach - x0) / spacing)));
     const int j0 = std::max(0, static_cast<int>(std::ceil((r.cy - r.reach - y0) / spacing)));
-    const int j1 = std::min(n - 1, static_cast<int>(std::floor((r.cy + r.reach - y0) / spacing)));
+    const int j1 = std::min(ny - 1, static_cast<int>(std::floor((r.cy + r.reach - y0) / spacing)));
     for (int j = j0; j <= j1; ++j) {
-      for (int i = i0; i <= i1; ++i) at[static_cast<size_t>(j) * n + i].push_back(static_cast<uint32_t>(k));
+      for (int i = i0; i <= i1; ++i) at[static_cast<size_t>(j) * nx + i].push_back(static_cast<uint32_t>(k));
     }
   }
-  for (int j = 0; j < n; ++j) {
+  for (int j = 0; j < ny; ++j) {
     const double y = y0 + j * spacing;
-    for (int i = 0; i < n; ++i) {
+    for (int i = 0; i < nx; ++i) {
       const double x = x0 + i * spacing;
-      const size_t k = static_cast<size_t>(j) * n + i;
+      const size_t k = static_cast<size_t>(j) * nx + i;
       NoiseSample s = Evaluate(x, y, true, nullptr, nullptr, 0);
       const RockShape* rock = nullptr;
       double rock_height = 0.0;
@@ -1610,7 +1672,7 @@ void Terrain::SampleGrid(double x0, double y0, double spacing, int n, float* z, 
       z[k] = static_cast<float>(s.value);
       gx[k] = static_cast<float>(s.gradient.x());
       gy[k] = static_cast<float>(s.gradient.y());
-      albedo[k] = static_cast<float>(std::clamp(PolygonAlbedoWithRock(x, y, std::max(spacing, 1e-5), rock, rock_height), 0.0, 1.0));
+      albedo[k] = static_cast<float>(std::clamp(PolygonAlbedoWithRock(x, y, fp, rock, rock_height), 0.0, 1.0));
     }
   }
 }
@@ -1648,7 +1710,8 @@ double Terrain::PolygonAlbedo(double x, double y, double fp) const {
   return PolygonAlbedoWithRock(x, y, fp, r, rh);
 }
 
-double Terrain::PolygonAlbedoWithRock(double x, double y, double fp, const RockShape* r, double rh) const {
+double Terrain::PolygonAlbedoWithRock(double x, double y, double fp, const RockShape* r, double rh,
+                                      double trough_depth) const {
   const TerrainOptions& o = options_;
   const uint64_t gravel_seed = StreamSeed(o.seed, kStreamGravel);
   double a = o.ground_albedo;
@@ -1656,7 +1719,7 @@ double Terrain::PolygonAlbedoWithRock(double x, double y, double fp, const RockS
   a *= std::exp(0.8 * albedo_medium_.FilteredValue(x, y, fp));
   // Darker fines on trough floors.
   if (!edges_.empty()) {
-    const double t = TroughField(x, y).value;
+    const double t = std::isnan(trough_depth) ? TroughField(x, y).value : trough_depth;
     const double ref = std::max(0.5 * o.trough_depth_min_m, 0.02);
     a *= 1.0 + (o.trough_albedo_factor - 1.0) * Smoothstep(0.0, ref, t);
   }

@@ -84,6 +84,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <vector>
@@ -208,8 +209,10 @@ class Terrain : public Surface {
   // Grids coarser than 1/16 m generate their rocks once for the grid instead
   // of building the ray-casting tiles under every sample (the same rocks and
   // values); grids coarser than rock_diameter_max_m sample the rock-free
-  // ground (every rock is below their texel).
-  void SampleGrid(double x0, double y0, double spacing, int n, float* z, float* gx, float* gy,
+  // ground (every rock is below their texel). Finer grids take each sample's
+  // rocks from the ray-casting tiles and evaluate the trough field once for
+  // height and albedo.
+  void SampleGrid(double x0, double y0, double spacing, int nx, int ny, float* z, float* gx, float* gy,
                   float* albedo) const override;
   // Every trough segment meeting bounds + margin.
   std::vector<TroughSegment> Troughs() const override;
@@ -280,7 +283,9 @@ class Terrain : public Surface {
   std::optional<double> Cast(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double max_range) const;
   double PolygonAlbedo(double x, double y, double footprint_m) const;
   // With the rock at (x, y) (nullptr if none) and its height there given.
-  double PolygonAlbedoWithRock(double x, double y, double footprint_m, const RockShape* rock, double rock_height) const;
+  // `trough_depth`: TroughField(x, y).value when the caller has it, else NaN.
+  double PolygonAlbedoWithRock(double x, double y, double footprint_m, const RockShape* rock, double rock_height,
+                               double trough_depth = std::numeric_limits<double>::quiet_NaN()) const;
   double FlatAlbedo(double x, double y, double footprint_m) const;
   void BuildPolygons();
   void BuildBlockBounds();
