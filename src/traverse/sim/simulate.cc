@@ -118,7 +118,8 @@ nlohmann::json SimulationSummary::ToJson() const {
           {"attitude",
            {{"pitch_deg", {attitude.pitch_min_deg, attitude.pitch_max_deg}},
             {"roll_deg", {attitude.roll_min_deg, attitude.roll_max_deg}},
-            {"max_step_change_deg", attitude.max_step_change_deg}}}};
+            {"max_step_change_deg", attitude.max_step_change_deg},
+            {"max_step_tilt_change_deg", attitude.max_step_tilt_change_deg}}}};
 }
 
 AttitudeRange MeasureAttitude(const Trajectory& site_from_rover) {
@@ -139,6 +140,9 @@ AttitudeRange MeasureAttitude(const Trajectory& site_from_rover) {
       out.max_step_change_deg =
           std::max(out.max_step_change_deg, RotationAngle(site_from_rover[i - 1].pose.rotation.conjugate() *
                                                           site_from_rover[i].pose.rotation) * kDeg);
+      const Eigen::Vector3d z0 = site_from_rover[i - 1].pose.RotationMatrix().col(2);
+      const double tilt = std::atan2(z0.cross(r.col(2)).norm(), z0.dot(r.col(2)));
+      out.max_step_tilt_change_deg = std::max(out.max_step_tilt_change_deg, tilt * kDeg);
     }
   }
   return out;

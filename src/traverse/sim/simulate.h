@@ -42,11 +42,14 @@ inline const EnumNames<RenderGeometry> kRenderGeometryNames = {{"baked", RenderG
 // The rover body's attitude over a trajectory (site frame, z up): pitch of
 // the forward axis above the horizontal (nose up positive) and roll about it
 // (left side up positive) [deg], and the largest attitude change between
-// consecutive poses [deg]. Zero for an empty trajectory.
+// consecutive poses [deg]: the whole rotation, and the tilt alone (the angle
+// between the two body z axes, which a turn about the vertical leaves
+// unchanged). Zero for an empty trajectory.
 struct AttitudeRange {
   double pitch_min_deg = 0.0, pitch_max_deg = 0.0;
   double roll_min_deg = 0.0, roll_max_deg = 0.0;
   double max_step_change_deg = 0.0;
+  double max_step_tilt_change_deg = 0.0;
 };
 AttitudeRange MeasureAttitude(const Trajectory& site_from_rover);
 

@@ -105,7 +105,7 @@ TEST_F(TinySimulation, DatasetReadsBackWithEverySensor) {
   // The attitude range it reports holds every frame's ground-truth attitude,
   // and the largest step is one of the steps.
   const nlohmann::json& att = summary.at("attitude");
-  double largest_step = 0.0;
+  double largest_step = 0.0, largest_tilt = 0.0;
   for (size_t i = 0; i < ds.frames.size(); ++i) {
     const Rigid3d site_from_rover = world.motion().SiteFromRover(ds.frames[i].t);
     const Eigen::Matrix3d r = site_from_rover.RotationMatrix();
@@ -118,9 +118,13 @@ TEST_F(TinySimulation, DatasetReadsBackWithEverySensor) {
     if (i > 0) {
       const Rigid3d before = world.motion().SiteFromRover(ds.frames[i - 1].t);
       largest_step = std::max(largest_step, RotationAngle(before.rotation.conjugate() * site_from_rover.rotation));
+      const double cos_tilt = before.RotationMatrix().col(2).dot(r.col(2));
+      largest_tilt = std::max(largest_tilt, std::acos(std::clamp(cos_tilt, -1.0, 1.0)));
     }
   }
   EXPECT_NEAR(att.at("max_step_change_deg").get<double>(), largest_step * 180.0 / std::numbers::pi, 1e-6);
+  EXPECT_NEAR(att.at("max_step_tilt_change_deg").get<double>(), largest_tilt * 180.0 / std::numbers::pi, 1e-4);
+  EXPECT_LE(att.at("max_step_tilt_change_deg").get<double>(), att.at("max_step_change_deg").get<double>() + 1e-9);
   for (const auto& [name, bytes] : Files((*dir_))) {
     EXPECT_EQ(name.find(".tmp"), std::string::npos) << name;
   }
@@ -286,6 +290,38 @@ TEST(Scenarios, LakeTransectAttitudeIsWhatARoverOnSuchGroundSees) {
   std::printf("lake-orbiter-rough seed 1: pitch [%.1f, %.1f] roll [%.1f, %.1f] step %.2f deg\n", rough.pitch_min_deg,
               rough.pitch_max_deg, rough.roll_min_deg, rough.roll_max_deg, rough.max_step_change_deg);
   EXPECT_GT(rough.max_step_change_deg, 5.0);
+}
+
+TEST(Scenarios, TerrainPresetsAndTheirOverrides) {
+  const Scenario lake = MakeScenario("lake-orbiter-transect", {});
+  EXPECT_EQ(lake.terrain.trough_max_side_slope_deg, 20.0);
+  EXPECT_EQ(lake.motion.suspension.kind, SuspensionKind::kRockerBogie);
+  const Scenario rough = MakeScenario("lake-orbiter-rough", {});
+  EXPECT_EQ(rough.terrain.trough_max_side_slope_deg, 90.0);
+  EXPECT_EQ(rough.terrain.trough_depth_max_m, 0.6);
+  EXPECT_EQ(rough.terrain.rock_diameter_max_m, lake.terrain.rock_diameter_max_m);
+  const Scenario boulders = MakeScenario("lake-orbiter-boulders", {});
+  EXPECT_EQ(boulders.terrain.rock_diameter_max_m, 1.2);
+  EXPECT_EQ(boulders.terrain.trough_max_side_slope_deg, 20.0);
+  // The overrides apply the same presets to any polygon scenario.
+  ScenarioOverrides o;
+  o.relief = "rough";
+  o.rocks = "boulders";
+  const Scenario mock = MakeScenario("mock-rover", o);
+  EXPECT_EQ(mock.terrain.trough_depth_max_m, rough.terrain.trough_depth_max_m);
+  EXPECT_EQ(mock.terrain.rock_plateau_fraction, boulders.terrain.rock_plateau_fraction);
+  // Boulders are many in the near field: the realised cover of rocks over
+  // 0.3 m across is far above the pebble field's.
+  const auto large_cover = [](const Scenario& s) {
+    const Terrain t(s.terrain);
+    double area = 0.0;
+    for (const Rock& r : t.RocksNear(10.0, 0.0, 5.0)) {
+      if (2.0 * r.radius_m > 0.3) area += std::numbers::pi * r.semi_major_m * r.semi_minor_m;
+    }
+    return area / (std::numbers::pi * 25.0);
+  };
+  EXPECT_GT(large_cover(boulders), 0.03);
+  EXPECT_GT(large_cover(boulders), 5.0 * large_cover(lake));
 }
 
 TEST(Scenarios, CamerasAreMountedAsSpecified) {
