@@ -1,5 +1,6 @@
 #include "traverse/sim/scenario.h"
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
@@ -138,10 +139,23 @@ void ScenarioOverrides::Bind(OptionsBinder& b) {
 }
 
 void ScenarioOverrides::Check() const {
+  const auto given = [](double v) { return !std::isnan(v); };
+  if (given(arc_deg) && !(arc_deg >= 45.0 && arc_deg <= 280.0)) {
+    throw OptionError("ScenarioOverrides", "arc_deg", "a turn between 45 and 280 degrees");
+  }
+  if (given(arc_radius_m) && !(arc_radius_m >= 0.5 && arc_radius_m <= 8.0)) {
+    throw OptionError("ScenarioOverrides", "arc_radius_m", "a radius between 0.5 and 8 m");
+  }
+  if (given(speed_mps) && !(speed_mps > 0.0 && speed_mps <= 5.0)) {
+    throw OptionError("ScenarioOverrides", "speed_mps", "a rover speed in (0, 5] m/s");
+  }
+  if (given(frame_rate_hz) && !(frame_rate_hz > 0.0 && frame_rate_hz <= 1000.0)) {
+    throw OptionError("ScenarioOverrides", "frame_rate_hz", "a camera rate in (0, 1000] Hz");
+  }
   if (!relief.empty()) ParseEnum(relief, kTerrainReliefNames, "ScenarioOverrides", "relief");
   if (!rocks.empty()) ParseEnum(rocks, kRockFieldNames, "ScenarioOverrides", "rocks");
   if (max_frames < 0) throw OptionError("ScenarioOverrides", "max_frames", "a non-negative frame limit");
-  if (illumination_change >= 0 && !(illumination_change < 0.9)) {
+  if (given(illumination_change) && !(illumination_change >= 0.0 && illumination_change < 0.9)) {
     throw OptionError("ScenarioOverrides", "illumination_change", "a relative amplitude in [0, 0.9)");
   }
   int width = 0, height = 0;
@@ -177,6 +191,21 @@ std::vector<std::string> ScenarioNames() {
 
 Scenario MakeScenario(const std::string& name, const ScenarioOverrides& o) {
   o.Check();
+  // Overrides only some presets take.
+  const bool flat = name == "flat-straight" || name == "flat-arc";
+  const auto only_for = [&](double v, bool applies, const char* field, const char* which) {
+    if (!std::isnan(v) && !applies) {
+      throw OptionError("ScenarioOverrides", field,
+                        std::string(which) + " scenario; " + name + " sets its own");
+    }
+  };
+  const std::vector<std::string> names = ScenarioNames();
+  if (std::find(names.begin(), names.end(), name) != names.end()) {  // else the name's own error below
+    only_for(o.speed_mps, flat, "speed_mps", "a flat-straight or flat-arc");
+    only_for(o.frame_rate_hz, flat, "frame_rate_hz", "a flat-straight or flat-arc");
+    only_for(o.arc_deg, name == "flat-arc", "arc_deg", "the flat-arc");
+    only_for(o.arc_radius_m, name == "flat-arc", "arc_radius_m", "the flat-arc");
+  }
   Scenario s;
   int width = 640, height = 480;
   if (name == "tiny") {
@@ -243,22 +272,16 @@ Scenario MakeScenario(const std::string& name, const ScenarioOverrides& o) {
     // On flat paving the attitude is the ground's under the averaged footprint.
     s.motion.suspension.footprint_radius_m = 0.5;
     s.cameras = {SideLookingCamera()};
-    s.motion.speed.cruise_speed_mps = o.speed_mps > 0 ? o.speed_mps : 0.03;
+    s.motion.speed.cruise_speed_mps = std::isnan(o.speed_mps) ? 0.03 : o.speed_mps;
     s.motion.speed.max_accel_mps2 = 0.02;
     s.frame_spacing_m = 0.015;
-    if (o.frame_rate_hz > 0) s.frame_rate_hz = o.frame_rate_hz;
+    if (!std::isnan(o.frame_rate_hz)) s.frame_rate_hz = o.frame_rate_hz;
     if (name == "flat-straight") {
       s.description = "4 m straight on flat paved ground, side-looking camera, a frame every 1.5 cm";
       s.path = StraightTransect(Eigen::Vector2d(-2.0, 0.0), 0.0, 4.0);
     } else {
-      const double arc_deg = o.arc_deg > 0 ? o.arc_deg : 90.0;
-      const double radius = o.arc_radius_m > 0 ? o.arc_radius_m : 2.5;
-      if (arc_deg < 45.0 || arc_deg > 280.0) {
-        throw OptionError("ScenarioOverrides", "arc_deg", "a turn between 45 and 280 degrees");
-      }
-      if (radius < 0.5 || radius > 8.0) {
-        throw OptionError("ScenarioOverrides", "arc_radius_m", "a radius between 0.5 and 8 m");
-      }
+      const double arc_deg = std::isnan(o.arc_deg) ? 90.0 : o.arc_deg;
+      const double radius = std::isnan(o.arc_radius_m) ? 2.5 : o.arc_radius_m;
       s.description = "a " + std::to_string(static_cast<int>(arc_deg)) + " deg arc on flat paved ground, side camera";
       // Centre the circle on the terrain: start south of the origin heading east, turning left.
       s.path = CircularArc(Eigen::Vector2d(0.0, -radius), 0.0, radius, arc_deg * kDeg);
@@ -316,7 +339,7 @@ Scenario MakeScenario(const std::string& name, const ScenarioOverrides& o) {
     if (!o.relief.empty()) ApplyRelief(ParseEnum(o.relief, kTerrainReliefNames, "ScenarioOverrides", "relief"), &s.terrain);
     if (!o.rocks.empty()) ApplyRockField(ParseEnum(o.rocks, kRockFieldNames, "ScenarioOverrides", "rocks"), &s.terrain);
   }
-  if (o.illumination_change >= 0) s.illumination_change = o.illumination_change;
+  if (!std::isnan(o.illumination_change)) s.illumination_change = o.illumination_change;
   s.max_frames = o.max_frames;
   // A quick look at the start of a long traverse: drive only as far as the
   // frames reach (half a spacing more), so IMU, wheels, GPR and ground truth

@@ -18,6 +18,7 @@
 //                          heading changes up to 10°, mast cameras pointed at the target
 #pragma once
 
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -50,15 +51,19 @@ struct ScenarioOverrides {
   std::string resolution;
   // Limit the number of frames (0: all), e.g. for quick looks.
   int max_frames = 0;
-  // flat-arc: turn angle [deg] (45..280) and radius [m]; flat-*: rover
-  // speed [m/s] and camera rate [Hz]; 0 keeps the preset's frame spacing.
-  double arc_deg = 0.0;
-  double arc_radius_m = 0.0;
-  double speed_mps = 0.0;
-  double frame_rate_hz = 0.0;
+  // NaN below: not given, the preset's value. A value given is checked
+  // (never silently replaced), and given for a scenario it does not apply
+  // to is an error.
+  // flat-arc: turn angle [deg] (45..280) and radius [m] (0.5..8); flat-*:
+  // rover speed [m/s] (0..5] and camera rate [Hz] (0..1000] instead of a
+  // frame every 1.5 cm.
+  double arc_deg = std::numeric_limits<double>::quiet_NaN();
+  double arc_radius_m = std::numeric_limits<double>::quiet_NaN();
+  double speed_mps = std::numeric_limits<double>::quiet_NaN();
+  double frame_rate_hz = std::numeric_limits<double>::quiet_NaN();
   // Relative amplitude of the per-frame global illumination change (clouds
-  // passing), e.g. 0.3 for ±30 %; negative keeps the preset's.
-  double illumination_change = -1.0;
+  // passing), e.g. 0.3 for ±30 %, in [0, 0.9).
+  double illumination_change = std::numeric_limits<double>::quiet_NaN();
   // Polygon terrain presets (terrain.h) instead of the scenario's own:
   // relief "gentle" or "rough", rocks "pebbles" or "boulders"; empty keeps
   // the preset's.
