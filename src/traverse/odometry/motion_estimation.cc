@@ -20,20 +20,37 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-// Inverse of a symmetric 3×3 matrix by cofactors (its upper triangle is
-// read); false unless it is positive definite by Sylvester's criterion. In
-// closed form because it runs for every point of every RANSAC hypothesis and
-// Gauss–Newton iteration, where a general 3×3 Cholesky dominated the step.
-bool InverseSpd3(const Eigen::Matrix3d& s, Eigen::Matrix3d* inverse) {
-  const double a = s(0, 0), b = s(0, 1), c = s(0, 2), d = s(1, 1), e = s(1, 2), f = s(2, 2);
+// A symmetric 3×3 matrix [[xx xy xz] [xy yy yz] [xz yz zz]].
+struct Sym3 {
+  double xx, xy, xz, yy, yz, zz;
+  void Apply(const double v[3], double out[3]) const {
+    out[0] = xx * v[0] + xy * v[1] + xz * v[2];
+    out[1] = xy * v[0] + yy * v[1] + yz * v[2];
+    out[2] = xz * v[0] + yz * v[1] + zz * v[2];
+  }
+};
+
+// Inverse of a symmetric 3×3 matrix by cofactors; false unless it is
+// positive definite by Sylvester's criterion. In closed form because it runs
+// for every point of every RANSAC hypothesis and Gauss–Newton iteration,
+// where a general 3×3 Cholesky dominated the step.
+bool InverseSpd3(const Sym3& s, Sym3* inverse) {
+  const double a = s.xx, b = s.xy, c = s.xz, d = s.yy, e = s.yz, f = s.zz;
   const double m00 = d * f - e * e, m01 = c * e - b * f, m02 = b * e - c * d;
   const double minor2 = a * d - b * b;
   const double det = a * m00 + b * m01 + c * m02;
   if (!(a > 0.0) || !(minor2 > 0.0) || !(det > 0.0) || !std::isfinite(det)) return false;
   const double k = 1.0 / det;
   if (!std::isfinite(k)) return false;  // det subnormal
-  const double m11 = a * f - c * c, m12 = b * c - a * e;
-  *inverse << m00 * k, m01 * k, m02 * k, m01 * k, m11 * k, m12 * k, m02 * k, m12 * k, minor2 * k;
+  *inverse = {m00 * k, m01 * k, m02 * k, (a * f - c * c) * k, (b * c - a * e) * k, minor2 * k};
+  return true;
+}
+
+// The same for an Eigen matrix (its upper triangle is read).
+bool InverseSpd3(const Eigen::Matrix3d& s, Eigen::Matrix3d* inverse) {
+  Sym3 w;
+  if (!InverseSpd3(Sym3{s(0, 0), s(0, 1), s(0, 2), s(1, 1), s(1, 2), s(2, 2)}, &w)) return false;
+  *inverse << w.xx, w.xy, w.xz, w.xy, w.yy, w.yz, w.xz, w.yz, w.zz;
   return true;
 }
 
@@ -49,16 +66,6 @@ double Mahalanobis2(const Eigen::Vector3d& e, const Eigen::Matrix3d& s) {
 // fixed-size products, which an optimising build inlines, stay out-of-line
 // calls under the sanitizers (most of the test suite's time). Same
 // formulas as the Eigen forms, in another summation order.
-
-// A symmetric 3×3 matrix [[xx xy xz] [xy yy yz] [xz yz zz]].
-struct Sym3 {
-  double xx, xy, xz, yy, yz, zz;
-  void Apply(const double v[3], double out[3]) const {
-    out[0] = xx * v[0] + xy * v[1] + xz * v[2];
-    out[1] = xy * v[0] + yy * v[1] + yz * v[2];
-    out[2] = xz * v[0] + yz * v[1] + zz * v[2];
-  }
-};
 
 // A rotation as row-major scalars.
 struct Rotation9 {
@@ -94,18 +101,6 @@ inline Sym3 Plus(const Eigen::Matrix3d& s1, const Sym3& s2) {
   return {a[0] + s2.xx, a[3] + s2.xy, a[6] + s2.xz, a[4] + s2.yy, a[7] + s2.yz, a[8] + s2.zz};
 }
 
-// InverseSpd3 of a Sym3.
-inline bool InverseSpd3(const Sym3& s, Sym3* inverse) {
-  const double a = s.xx, b = s.xy, c = s.xz, d = s.yy, e = s.yz, f = s.zz;
-  const double m00 = d * f - e * e, m01 = c * e - b * f, m02 = b * e - c * d;
-  const double minor2 = a * d - b * b;
-  const double det = a * m00 + b * m01 + c * m02;
-  if (!(a > 0.0) || !(minor2 > 0.0) || !(det > 0.0) || !std::isfinite(det)) return false;
-  const double k = 1.0 / det;
-  if (!std::isfinite(k)) return false;  // det subnormal
-  *inverse = {m00 * k, m01 * k, m02 * k, (a * f - c * c) * k, (b * c - a * e) * k, minor2 * k};
-  return true;
-}
 
 // εᵀ (Σ₁ + R Σ₂ Rᵀ)⁻¹ ε of one correspondence, ε = p₁ − (R p₂ + t); +infinity
 // where the sum is not positive definite.
