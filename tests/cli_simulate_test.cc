@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -81,6 +82,38 @@ TEST(CliSimulate, OutOfRangeOverridesNameTheirFlag) {
   };
   int k = 0;
   for (const BadOverride& c : cases) ExpectOneLineNamingTheFlag(c, dir / ("out" + std::to_string(k++)));
+}
+
+// A folder no file can be created in (here /proc/self, which exists and
+// refuses new entries even to root), and a dataset folder where a file
+// stands in the place of an image folder: one line naming the path, exit 2,
+// before any work.
+TEST(CliOutputs, FoldersThatTakeNoFilesAreOneLineAndExitTwo) {
+  const fs::path closed = "/proc/self";
+  if (!fs::is_directory(closed)) GTEST_SKIP() << "no /proc on this machine";
+  std::vector<std::vector<std::string>> runs = {
+      {"simulate", "--scenario", "tiny", "--frames", "2", "--out", closed.string()},
+      {"demo", "--frames", "3", "--out", closed.string()},
+  };
+  if (fs::exists(testing::DataDir() / "devon_island")) {
+    runs.push_back({"odometry", (testing::DataDir() / "devon_island").string(), "--out", closed.string()});
+  }
+  for (const std::vector<std::string>& args : runs) {
+    const auto r = RunCli(args);
+    EXPECT_EQ(r.exit_code, 2) << args[0] << ": " << r.err;
+    EXPECT_EQ(testing::CountLines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find("error: /proc/self/run.log: expected a file that can be written ("), std::string::npos)
+        << r.err;
+  }
+  testing::TempDir dir;
+  const fs::path out = dir / "ds";
+  fs::create_directories(out);
+  { std::ofstream(out / "left") << "not a folder"; }
+  const auto r = RunCli({"simulate", "--scenario", "tiny", "--frames", "2", "--log-level", "warn", "--out", out.string()});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_EQ(r.err, "traverse simulate: error: " + (out / "left").string() +
+                       ": cannot create directories (Not a directory)\n");
+  EXPECT_FALSE(fs::exists(out / "dataset.json"));
 }
 
 }  // namespace

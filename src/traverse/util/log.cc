@@ -4,6 +4,9 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 
 #include <algorithm>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
 #include <memory>
 #include <string>
 #include <vector>
@@ -44,6 +47,14 @@ void InitLogging(const std::string& level) {
 }
 
 void AddLogFile(const std::filesystem::path& path) {
+  // A folder the user may not write into is the user's to fix: one line
+  // naming the file, with the system's reason (not the sink's exception).
+  if (std::FILE* probe = std::fopen(path.c_str(), "a")) {
+    std::fclose(probe);
+  } else {
+    const int err = errno;
+    throw Error(path.string(), "", std::string("a file that can be written (") + std::strerror(err) + ")");
+  }
   auto sink = std::make_shared<spdlog::sinks::basic_file_sink_mt>(path.string(), /*truncate=*/false);
   sink->set_level(spdlog::level::debug);
   sink->set_pattern("[%Y-%m-%d %H:%M:%S.%e] [%l] %v");

@@ -28,6 +28,7 @@ void InitLogging(const std::string& level = "info");
 
 // Also writes every message (at debug level and above) to `path`, e.g. the
 // workspace's run.log. Appends, so resumed runs keep their history.
+// Throws traverse::Error naming the file if it cannot be opened for writing.
 void AddLogFile(const std::filesystem::path& path);
 
 }  // namespace traverse
