@@ -42,7 +42,6 @@ constexpr double kRockAspectMax = 1.8;   // a / b in [1, 1.8]
 constexpr double kRockTiltMax = 0.15;    // each tilt component in [−0.15, 0.15]
 constexpr double kRockLobeHeightMax = 0.5;
 constexpr double kMeanSqrtAspect = 1.1789;  // E[√e], e uniform in [1, 1.8]
-constexpr std::array<double, 4> kProfileExponents = {1.0, 1.5, 2.0, 3.0};
 
 // Seeds of the independent random fields.
 enum Stream : uint64_t {
