@@ -128,6 +128,7 @@ AttitudeRange MeasureAttitude(const Trajectory& site_from_rover) {
   constexpr double kDeg = 180.0 / std::numbers::pi;
   out.pitch_min_deg = out.roll_min_deg = std::numeric_limits<double>::infinity();
   out.pitch_max_deg = out.roll_max_deg = -std::numeric_limits<double>::infinity();
+  Eigen::Vector3d previous_z = Eigen::Vector3d::UnitZ();
   for (size_t i = 0; i < site_from_rover.size(); ++i) {
     const Eigen::Matrix3d r = site_from_rover[i].pose.RotationMatrix();
     const double pitch = std::asin(std::clamp(r(2, 0), -1.0, 1.0)) * kDeg;
@@ -140,10 +141,10 @@ AttitudeRange MeasureAttitude(const Trajectory& site_from_rover) {
       out.max_step_change_deg =
           std::max(out.max_step_change_deg, RotationAngle(site_from_rover[i - 1].pose.rotation.conjugate() *
                                                           site_from_rover[i].pose.rotation) * kDeg);
-      const Eigen::Vector3d z0 = site_from_rover[i - 1].pose.RotationMatrix().col(2);
-      const double tilt = std::atan2(z0.cross(r.col(2)).norm(), z0.dot(r.col(2)));
+      const double tilt = std::atan2(previous_z.cross(r.col(2)).norm(), previous_z.dot(r.col(2)));
       out.max_step_tilt_change_deg = std::max(out.max_step_tilt_change_deg, tilt * kDeg);
     }
+    previous_z = r.col(2);
   }
   return out;
 }

@@ -775,11 +775,12 @@ NoiseSample Terrain::TroughField(double x, double y) const {
   return t;
 }
 
-NoiseSample Terrain::Smooth(double x, double y) const {
+NoiseSample Terrain::Smooth(double x, double y, double* trough_depth) const {
   NoiseSample s = Undulation(x, y);
   const NoiseSample t = TroughField(x, y);
   s.value -= t.value;
   s.gradient -= t.gradient;
+  if (trough_depth != nullptr) *trough_depth = t.value;
   return s;
 }
 
@@ -788,8 +789,9 @@ Eigen::Vector2d Terrain::SmoothGradient(double x, double y) const { return Smoot
 double Terrain::TroughDepth(double x, double y) const { return TroughField(x, y).value; }
 
 NoiseSample Terrain::Evaluate(double x, double y, bool troughs, const RockShape* rocks, const uint16_t* indices,
-                              int count) const {
-  NoiseSample s = troughs ? Smooth(x, y) : Undulation(x, y);
+                              int count, double* trough_depth) const {
+  if (trough_depth != nullptr) *trough_depth = 0.0;
+  NoiseSample s = troughs ? Smooth(x, y, trough_depth) : Undulation(x, y);
   const NoiseSample n = roughness_.ValueAndGradient(x, y);
   s.value += n.value;
   s.gradient += n.gradient;
@@ -799,20 +801,37 @@ NoiseSample Terrain::Evaluate(double x, double y, bool troughs, const RockShape*
   return s;
 }
 
-NoiseSample Terrain::HeightAndGradient(double x, double y) const {
+NoiseSample Terrain::HeightAndGradient(double x, double y) const { return Sample(x, y, nullptr); }
+
+NoiseSample Terrain::Sample(double x, double y, GroundDetail* detail) const {
+  double* trough = detail != nullptr ? &detail->trough : nullptr;
   const int64_t ti = static_cast<int64_t>(std::floor((x - x0_) / kTileSize));
   const int64_t tj = static_cast<int64_t>(std::floor((y - y0_) / kTileSize));
-  if (ti < 0 || tj < 0 || ti >= num_tiles_x_ || tj >= num_tiles_y_) return Evaluate(x, y, true, nullptr, nullptr, 0);
+  if (ti < 0 || tj < 0 || ti >= num_tiles_x_ || tj >= num_tiles_y_) {
+    return Evaluate(x, y, true, nullptr, nullptr, 0, trough);
+  }
   const Tile* tile = GetTile(ti, tj);
   const int bi = std::clamp(static_cast<int>(std::floor((x - tile->x0) / kBinSize)), 0, kBinsPerTile - 1);
   const int bj = std::clamp(static_cast<int>(std::floor((y - tile->y0) / kBinSize)), 0, kBinsPerTile - 1);
   const Bin& bin = tile->bins[static_cast<size_t>(bj * kBinsPerTile + bi)];
   const GroundCache& cache = t_ground_cache;
-  NoiseSample s = cache.terrain == id_ && cache.x == x && cache.y == y ? cache.ground
-                                                                       : Evaluate(x, y, bin.troughs, nullptr, nullptr, 0);
+  // Where no trough reaches the bin, T is exactly 0.
+  NoiseSample s = detail == nullptr && cache.terrain == id_ && cache.x == x && cache.y == y
+                      ? cache.ground
+                      : Evaluate(x, y, bin.troughs, nullptr, nullptr, 0, trough);
   // As in Evaluate: rocks do not overlap, so at most one adds.
   for (uint32_t k = 0; k < bin.count; ++k) {
-    if (AddRock(tile->rocks[tile->bin_rocks[bin.begin + k]], x, y, &s)) break;
+    const RockShape& r = tile->rocks[tile->bin_rocks[bin.begin + k]];
+    NoiseSample add;
+    if (AddRock(r, x, y, &add)) {
+      s.value += add.value;
+      s.gradient += add.gradient;
+      if (detail != nullptr && add.value > 0.0) {
+        detail->rock = &r;
+        detail->rock_height = add.value;
+      }
+      break;
+    }
   }
   return s;
 }
@@ -1578,50 +1597,12 @@ void Terrain::SampleGrid(double x0, double y0, double spacing, int nx, int ny, f
       for (int i = 0; i < nx; ++i) {
         const double x = x0 + i * spacing;
         const size_t k = static_cast<size_t>(j) * nx + i;
-        const int64_t ti = static_cast<int64_t>(std::floor((x - x0_) / kTileSize));
-        const int64_t tj = static_cast<int64_t>(std::floor((y - y0_) / kTileSize));
-        NoiseSample s = Undulation(x, y);
-        double trough = 0.0;
-        const RockShape* rock = nullptr;
-        double rock_height = 0.0;
-        const Tile* tile = nullptr;
-        const Bin* bin = nullptr;
-        if (ti >= 0 && tj >= 0 && ti < num_tiles_x_ && tj < num_tiles_y_) {
-          tile = GetTile(ti, tj);
-          const int bi = std::clamp(static_cast<int>(std::floor((x - tile->x0) / kBinSize)), 0, kBinsPerTile - 1);
-          const int bj = std::clamp(static_cast<int>(std::floor((y - tile->y0) / kBinSize)), 0, kBinsPerTile - 1);
-          bin = &tile->bins[static_cast<size_t>(bj * kBinsPerTile + bi)];
-        }
-        // Outside the tiles Evaluate takes the troughs; inside, T is exactly 0
-        // in a bin no trough reaches.
-        if (bin == nullptr || bin->troughs) {
-          const NoiseSample t = TroughField(x, y);
-          s.value -= t.value;
-          s.gradient -= t.gradient;
-          trough = t.value;
-        }
-        const NoiseSample n = roughness_.ValueAndGradient(x, y);
-        s.value += n.value;
-        s.gradient += n.gradient;
-        if (bin != nullptr) {
-          for (uint32_t q = 0; q < bin->count; ++q) {
-            const RockShape& r = tile->rocks[tile->bin_rocks[bin->begin + q]];
-            NoiseSample add;
-            if (AddRock(r, x, y, &add)) {
-              s.value += add.value;
-              s.gradient += add.gradient;
-              if (add.value > 0.0) {
-                rock = &r;
-                rock_height = add.value;
-              }
-              break;  // rocks do not overlap
-            }
-          }
-        }
+        GroundDetail d;
+        const NoiseSample s = Sample(x, y, &d);
         z[k] = static_cast<float>(s.value);
         gx[k] = static_cast<float>(s.gradient.x());
         gy[k] = static_cast<float>(s.gradient.y());
-        albedo[k] = static_cast<float>(std::clamp(PolygonAlbedoWithRock(x, y, fp, rock, rock_height, trough), 0.0, 1.0));
+        albedo[k] = static_cast<float>(std::clamp(PolygonAlbedoWithRock(x, y, fp, d.rock, d.rock_height, d.trough), 0.0, 1.0));
       }
     }
     return;

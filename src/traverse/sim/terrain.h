@@ -261,12 +261,24 @@ class Terrain : public Surface {
   struct Bin;
 
   // Smooth part U − T with gradient, and the trough field alone.
-  NoiseSample Smooth(double x, double y) const;
+  // U − T; `trough_depth`, if given, receives T.
+  NoiseSample Smooth(double x, double y, double* trough_depth = nullptr) const;
   NoiseSample Undulation(double x, double y) const;
   NoiseSample TroughField(double x, double y) const;
-  // Height with gradient given the rocks that may touch (x, y).
-  NoiseSample Evaluate(double x, double y, bool troughs, const RockShape* rocks, const uint16_t* indices,
-                       int count) const;
+  // Height with gradient given the rocks that may touch (x, y);
+  // `trough_depth`, if given, receives T (0 without troughs).
+  NoiseSample Evaluate(double x, double y, bool troughs, const RockShape* rocks, const uint16_t* indices, int count,
+                       double* trough_depth = nullptr) const;
+  // What the albedo needs beside the height: the trough depth T and the rock
+  // at the point (null on the ground) with its height above the ground.
+  struct GroundDetail {
+    double trough = 0.0;
+    const RockShape* rock = nullptr;
+    double rock_height = 0.0;
+  };
+  // HeightAndGradient, and with `detail` also GroundDetail (the ground then
+  // evaluated afresh: the ray caster's cache does not keep T).
+  NoiseSample Sample(double x, double y, GroundDetail* detail) const;
   const Tile* GetTile(int64_t ti, int64_t tj) const;
   const Tile* BuildTile(int64_t ti, int64_t tj) const;
   // Rocks (after thinning) whose bounding circle meets the rectangle.
