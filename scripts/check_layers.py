@@ -39,6 +39,7 @@ EXTERNAL_TARGETS = {
     "nlohmann-json": "nlohmann_json::nlohmann_json",
     "CLI11": "CLI11::CLI11",
     "GDAL": "GDAL::GDAL",
+    "libpng": "PNG::PNG",
     "Threads": "Threads::Threads",
 }
 

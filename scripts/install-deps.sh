@@ -11,7 +11,7 @@ PACKAGES=(
   python3 clang-tidy
   # libraries
   libeigen3-dev libopencv-dev libceres-dev libgdal-dev gdal-bin libproj-dev proj-bin
-  libspdlog-dev libfmt-dev libcli11-dev nlohmann-json3-dev libcpp-httplib-dev
+  libpng-dev libspdlog-dev libfmt-dev libcli11-dev nlohmann-json3-dev libcpp-httplib-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
 )

@@ -5,6 +5,7 @@ add_executable(traverse_e2e_test
   cli_info_test.cc
   cli_mono_odometry_test.cc
   cli_odometry_test.cc
+  cli_reliability_test.cc
   cli_simulate_test.cc
   cli_support.cc
   synthetic_drift.cc

@@ -9,6 +9,7 @@
 
 #include "cli_support.h"
 #include "test_support.h"
+#include "traverse/util/text.h"
 
 namespace traverse {
 namespace {
@@ -92,28 +93,33 @@ TEST(CliOutputs, FoldersThatTakeNoFilesAreOneLineAndExitTwo) {
   const fs::path closed = "/proc/self";
   if (!fs::is_directory(closed)) GTEST_SKIP() << "no /proc on this machine";
   std::vector<std::vector<std::string>> runs = {
-      {"simulate", "--scenario", "tiny", "--frames", "2", "--out", closed.string()},
-      {"demo", "--frames", "3", "--out", closed.string()},
+      {"simulate", "--scenario", "tiny", "--frames", "2", "--out", (closed / "ds").string()},
+      {"demo", "--frames", "3", "--out", (closed / "ws").string()},
   };
   if (fs::exists(testing::DataDir() / "devon_island")) {
-    runs.push_back({"odometry", (testing::DataDir() / "devon_island").string(), "--out", closed.string()});
+    runs.push_back({"odometry", (testing::DataDir() / "devon_island").string(), "--out", (closed / "ws").string()});
   }
   for (const std::vector<std::string>& args : runs) {
     const auto r = RunCli(args);
     EXPECT_EQ(r.exit_code, 2) << args[0] << ": " << r.err;
     EXPECT_EQ(testing::CountLines(r.err), 1) << r.err;
-    EXPECT_NE(r.err.find("error: /proc/self/run.log: expected a file that can be written ("), std::string::npos)
-        << r.err;
+    // The staging folder cannot be made beside a dataset or demo workspace,
+    // nor the workspace of a stage.
+    EXPECT_NE(r.err.find("error: /proc/self"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find(": --out: expected a folder "), std::string::npos) << r.err;
   }
+  // A folder holding other things is never replaced by a product.
   testing::TempDir dir;
   const fs::path out = dir / "ds";
   fs::create_directories(out);
   { std::ofstream(out / "left") << "not a folder"; }
   const auto r = RunCli({"simulate", "--scenario", "tiny", "--frames", "2", "--log-level", "warn", "--out", out.string()});
   EXPECT_EQ(r.exit_code, 2) << r.err;
-  EXPECT_EQ(r.err, "traverse simulate: error: " + (out / "left").string() +
-                       ": cannot create directories (Not a directory)\n");
+  EXPECT_EQ(r.err, "traverse simulate: error: " + out.string() +
+                       ": --out: expected a new or empty folder, or a previous product of this command (with its "
+                       "dataset.json) to replace; it holds other files (left untouched)\n");
   EXPECT_FALSE(fs::exists(out / "dataset.json"));
+  EXPECT_EQ(ReadFileBytes(out / "left"), "not a folder");
 }
 
 }  // namespace

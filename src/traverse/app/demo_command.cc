@@ -51,25 +51,29 @@ int RunDemo(int argc, char** argv) {
     binder.Add("frames", &overrides.max_frames, "max_frames", "stereo pairs to simulate (0: the whole scenario)");
     binder.Add("resolution", &overrides.resolution, "resolution", "image size, e.g. 320x240 for a quicker look");
   }
-  cli.add_option("--threads", threads, "rendering threads (0: all cores)")->capture_default_str();
+  cli.add_option("--threads", threads, "rendering threads (0: all cores)")->capture_default_str()->check(CLI::Range(0, 1024));
   cli.add_option("--data", data_dir, "real-data folder (devon_island/ is used when present)")->capture_default_str();
-  AddCommonOptions(cli, &log_level);
+  bool quiet = false;
+  AddCommonOptions(cli, &log_level, &quiet);
 
   return RunCommand(cli, argc, argv, [&] {
-    InitLogging(log_level);
+    InitLogging(quiet ? "off" : log_level);
     const sim::Scenario scenario = sim::MakeScenario(scenario_name, overrides);
-    OpenWorkspace(out_dir, argc, argv);
-    const std::filesystem::path ws(out_dir);
+    const std::filesystem::path devon = std::filesystem::path(data_dir) / "devon_island";
+    ProductFolder folder(out_dir, {"demo.json", {}, {}}, {devon}, argc, argv);
+    const std::filesystem::path& ws = folder.dir();
 
     // 1. A simulated traverse with ground truth.
     sim::SimulateOptions sim_options;
     sim_options.num_threads = threads;
+    sim_options.progress = !quiet;
     const sim::SimulationSummary sim_summary = sim::Simulate(scenario, ws / "dataset", sim_options);
     const Dataset dataset = ReadDataset(ws / "dataset");
 
     // 2. Odometry: stereo VO and dead reckoning.
     OdometryRunOptions vo_options;
-    const OdometryReport vo = RunOdometry(dataset, vo_options);
+    OdometryReport vo = RunOdometry(dataset, vo_options);
+    vo.settings.dataset = (std::filesystem::path(out_dir) / "dataset").string();  // where it will be, not the staging folder
     WriteTumTrajectory(ws / "trajectory.tum", vo.trajectory);
     WriteJsonFile(ws / "odometry.json", vo.ToJson());
     OdometryRunOptions dr_options;
@@ -99,7 +103,6 @@ int RunDemo(int argc, char** argv) {
               << FormatTable(dr_eval);
 
     // 4. The real Devon Island traverse, from its match files.
-    const std::filesystem::path devon = std::filesystem::path(data_dir) / "devon_island";
     if (LooksLikeDevonSequence(devon)) {
       const OdometryReport real = RunDevonOdometry(ReadDevonSequence(devon), StereoStepOptions{});
       std::filesystem::create_directories(ws / "devon");
@@ -115,10 +118,12 @@ int RunDemo(int argc, char** argv) {
       std::cout << "\n(Real Devon Island matches not found under " << data_dir << "; skipped.)\n";
     }
     WriteJsonFile(ws / "demo.json", summary);
-    std::cout << "\nProducts in " << ws.string()
+    folder.Publish();
+    const std::filesystem::path out(out_dir);
+    std::cout << "\nProducts in " << out.string()
               << ": dataset/ (simulated), trajectory.tum, odometry.json, deadreckoning.tum, demo.json, run.log\n"
-              << "Re-run the evaluation with: traverse eval --gt " << (ws / "dataset" / "groundtruth.tum").string()
-              << " --est " << (ws / "trajectory.tum").string() << "\n";
+              << "Re-run the evaluation with: traverse eval --gt " << (out / "dataset" / "groundtruth.tum").string()
+              << " --est " << (out / "trajectory.tum").string() << "\n";
     return 0;
   });
 }

@@ -26,11 +26,13 @@ int RunEval(int argc, char** argv) {
   options.Bind(binder);
   cli.add_flag("--json", json, "print one JSON object instead of the table");
   cli.add_option("--out", json_out, "also write the JSON result to this file (atomically)");
-  AddCommonOptions(cli, &log_level);
+  bool quiet = false;
+  AddCommonOptions(cli, &log_level, &quiet);
 
   return RunCommand(cli, argc, argv, [&] {
-    InitLogging(log_level);
+    InitLogging(quiet ? "off" : log_level);
     options.Check();
+    if (!json_out.empty()) RefuseOutputThatIsAnInput(json_out, "--out", {gt_path, est_path, gt_times, est_times});
     const Trajectory gt = ReadTrajectory(gt_path, TrajectoryFormat::kAuto, gt_times);
     const Trajectory est = ReadTrajectory(est_path, TrajectoryFormat::kAuto, est_times);
     const EvalResult result = Evaluate(gt, est, options, gt_path, est_path);

@@ -115,9 +115,10 @@ int RunInfo(int argc, char** argv) {
   bool json = false;
   cli.add_option("path", path, "dataset folder, PDS3 label/image or trajectory file")->required()->check(CLI::ExistingPath);
   cli.add_flag("--json", json, "print JSON");
-  AddCommonOptions(cli, &log_level);
+  bool quiet = false;
+  AddCommonOptions(cli, &log_level, &quiet);
   return RunCommand(cli, argc, argv, [&] {
-    InitLogging(log_level);
+    InitLogging(quiet ? "off" : log_level);
     nlohmann::json j;
     if (std::filesystem::is_directory(path)) {
       j = DatasetInfo(ReadDataset(path));

@@ -3,6 +3,8 @@
 #include <cstring>
 #include <string>
 
+#include <opencv2/core/utils/logger.hpp>
+
 #include "traverse/app/command.h"
 #include "traverse/util/error.h"
 #include "traverse/util/log.h"
@@ -51,6 +53,9 @@ int main(int argc, char** argv) {
   for (const CommandEntry& c : kCommands) {
     if (name == c.name) {
       traverse::InitLogging("info");
+      // OpenCV would print its own warnings on stderr; every failure it can
+      // meet is reported by our readers in one line of their own.
+      cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
       // The subcommand sees "traverse <name>" as its program name.
       std::string program = "traverse " + name;
       argv[1] = program.data();

@@ -31,37 +31,42 @@ int RunOdometry(int argc, char** argv) {
   cli.add_option("dataset", dataset_dir, "dataset folder (native, KITTI, or Devon Island matches)")->required();
   cli.add_option("--out", out_dir, "workspace folder for the products")->required();
   cli.add_flag("--kitti-poses", kitti, "also write trajectory.kitti (left camera poses, KITTI format)");
-  cli.add_flag("--quiet", quiet, "no progress output");
   OptionsBinder binder(&cli, "Odometry");
   options.Bind(binder);
-  AddCommonOptions(cli, &log_level);
+  AddCommonOptions(cli, &log_level, &quiet);
 
   return RunCommand(cli, argc, argv, [&] {
-    InitLogging(log_level);
+    InitLogging(quiet ? "off" : log_level);
     options.Check();
     OdometryReport report;
+    const ProductFolder::Kind kind{"odometry.json", {"odometry.json", "trajectory.tum", "trajectory.kitti"}, {}};
+    std::optional<ProductFolder> ws;
     if (LooksLikeDevonSequence(dataset_dir)) {
       if (options.method != OdometryMethod::kStereo) {
         throw Error(dataset_dir, "--method", "stereo (the match files have no wheels)");
       }
       const DevonSequence seq = ReadDevonSequence(dataset_dir);
-      OpenWorkspace(out_dir, argc, argv);
+      ws.emplace(out_dir, kind, std::vector<std::filesystem::path>{dataset_dir}, argc, argv);
       spdlog::info("Devon Island matches: {} frames, {} steps", seq.frames.size(), seq.steps.size());
       report = RunDevonOdometry(seq, options.stereo.step);
     } else {
       const Dataset dataset = ReadDataset(dataset_dir);
-      OpenWorkspace(out_dir, argc, argv);
+      CheckOdometryInput(dataset, options);  // before anything is written
+      std::vector<std::filesystem::path> inputs = {dataset_dir};
+      if (!options.ground_target.empty()) inputs.push_back(options.ground_target);
+      ws.emplace(out_dir, kind, inputs, argc, argv);
       Progress progress("odometry", FramesToProcess(dataset, options),
                         quiet ? Progress::Mode::kSilent : Progress::Mode::kAuto);
       report = RunOdometry(dataset, options, [&](int, int) { progress.Advance(); });
       progress.Finish();
     }
     report.settings.options = binder.Settings();
-    const std::filesystem::path ws(out_dir);
-    WriteTumTrajectory(ws / "trajectory.tum", report.trajectory);
-    if (kitti) WriteKittiPoses(ws / "trajectory.kitti", CameraPoses(report));
+    const std::filesystem::path& dir = ws->dir();
+    WriteTumTrajectory(dir / "trajectory.tum", report.trajectory);
+    if (kitti) WriteKittiPoses(dir / "trajectory.kitti", CameraPoses(report));
     const nlohmann::json json = report.ToJson();
-    WriteJsonFile(ws / "odometry.json", json);
+    WriteJsonFile(dir / "odometry.json", json);
+    ws->Publish();
     std::cout << json["summary"].dump(2) << "\n";
     return 0;
   });

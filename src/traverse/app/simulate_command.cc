@@ -4,6 +4,7 @@
 #include <string>
 
 #include "traverse/app/command.h"
+#include "traverse/io/json_file.h"
 #include "traverse/sim/simulate.h"
 #include "traverse/util/error.h"
 #include "traverse/util/log.h"
@@ -25,10 +26,12 @@ int RunSimulate(int argc, char** argv) {
   OptionsBinder binder(&cli);
   overrides.Bind(binder);
   options.Bind(binder);
-  AddCommonOptions(cli, &log_level);
+  bool quiet = false;
+  AddCommonOptions(cli, &log_level, &quiet);
 
   return RunCommand(cli, argc, argv, [&] {
-    InitLogging(log_level);
+    InitLogging(quiet ? "off" : log_level);
+    if (quiet) options.progress = false;
     if (list) {
       for (const std::string& name : sim::ScenarioNames()) {
         std::cout << name << "\n  " << sim::MakeScenario(name, overrides).description << "\n";
@@ -39,8 +42,15 @@ int RunSimulate(int argc, char** argv) {
     if (out_dir.empty()) throw Error("--out", "", "an output folder");
     const sim::Scenario scenario = sim::MakeScenario(scenario_name, overrides);
     options.Check();  // before anything is written
-    OpenWorkspace(out_dir, argc, argv);
-    const sim::SimulationSummary summary = sim::Simulate(scenario, out_dir, options);
+    // Only a dataset this command wrote is replaced, never a recorded one.
+    const ProductFolder::Kind kind{"dataset.json", {}, [](const std::filesystem::path& manifest) {
+                                     const JsonDocument doc(manifest);
+                                     const auto meta = doc.Root().Optional("metadata");
+                                     return meta && meta->String("generator", "") == "traverse simulate";
+                                   }};
+    ProductFolder ws(out_dir, kind, {}, argc, argv);
+    const sim::SimulationSummary summary = sim::Simulate(scenario, ws.dir(), options);
+    ws.Publish();
     std::cout << summary.ToJson().dump(2) << "\n";
     return 0;
   });

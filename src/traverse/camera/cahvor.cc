@@ -38,6 +38,13 @@ double RadialSlope(const Vector3d& r, double t) {
   return 1.0 + r.x() + s * (3.0 * r.y() + 5.0 * s * r.z());
 }
 
+// Bounds on a model's parameters that no real camera comes near, so that
+// the arithmetic of projection stays finite (see the constructor).
+constexpr double kMaxModelPixels = 1e6;
+constexpr double kMaxModelMetres = 1e7;
+constexpr double kMaxDistortionTerm = 1e3;
+constexpr double kMinOpticalAxisCosine = 0.5;
+
 // Smallest t > 0 with D'(t) = 0 (infinity if none): the quadratic
 // 5 r2 s² + 3 r1 s + (1 + r0) = 0 in s = t², solved stably.
 double RadialFoldTangent(const Vector3d& r) {
@@ -131,6 +138,25 @@ CahvorCamera::CahvorCamera(const CahvorParams& params, int width, int height, co
   const double vs = a_.cross(v_).norm();
   if (!(hs > 1e-6 * h_.norm())) throw Error(source, "H", "a vector not parallel to A (|A×H| > 0)");
   if (!(vs > 1e-6 * v_.norm())) throw Error(source, "V", "a vector not parallel to A (|A×V| > 0)");
+  // A camera's scales, not what overflows or underflows the arithmetic: the
+  // focal lengths |A×H|, |A×V| and the image centres A·H, A·V in pixels,
+  // the centre C in metres (a planet's radius).
+  if (!(hs >= 1.0 && hs <= kMaxModelPixels)) {
+    throw Error(source, "H", fmt::format("a horizontal focal length |A×H| in [1, {:g}] px, got {}", kMaxModelPixels, hs));
+  }
+  if (!(vs >= 1.0 && vs <= kMaxModelPixels)) {
+    throw Error(source, "V", fmt::format("a vertical focal length |A×V| in [1, {:g}] px, got {}", kMaxModelPixels, vs));
+  }
+  if (!(std::abs(a_.dot(h_)) <= kMaxModelPixels)) {
+    throw Error(source, "H", fmt::format("an image centre A·H within ±{:g} px, got {}", kMaxModelPixels, a_.dot(h_)));
+  }
+  if (!(std::abs(a_.dot(v_)) <= kMaxModelPixels)) {
+    throw Error(source, "V", fmt::format("an image centre A·V within ±{:g} px, got {}", kMaxModelPixels, a_.dot(v_)));
+  }
+  if (!(c_.norm() <= kMaxModelMetres)) {
+    throw Error(source, "C", fmt::format("a camera centre within {:g} m of the frame's origin, got {} m", kMaxModelMetres,
+                                         c_.norm()));
+  }
   const Vector3d h_prime = (h_ - a_.dot(h_) * a_) / hs;
   const Vector3d v_prime = (v_ - a_.dot(v_) * a_) / vs;
   const double handedness = h_prime.cross(v_prime).dot(a_);
@@ -151,15 +177,29 @@ CahvorCamera::CahvorCamera(const CahvorParams& params, int width, int height, co
     require_unit(params.o, "O");
     o_ = params.o / params.o.norm();
     r_ = params.r;
-    if (!(o_.dot(a_) > 0.0)) {
-      throw Error(source, "O", fmt::format("an optical axis in front of the camera (O·A > 0), got {}", o_.dot(a_)));
+    // Real lenses put O within a few degrees of A; 60° is far beyond any.
+    if (!(o_.dot(a_) >= kMinOpticalAxisCosine)) {
+      throw Error(source, "O",
+                  fmt::format("an optical axis within 60° of A (O·A >= {}), got {}", kMinOpticalAxisCosine, o_.dot(a_)));
     }
     if (!(1.0 + r_.x() > 0.0)) throw Error(source, "R", fmt::format("r0 > -1, got r0 = {}", r_.x()));
+    if (!(r_.cwiseAbs().maxCoeff() <= kMaxDistortionTerm)) {
+      throw Error(source, "R", fmt::format("radial terms within ±{:g}, got ({}, {}, {})", kMaxDistortionTerm, r_.x(),
+                                           r_.y(), r_.z()));
+    }
   }
   if (cahvore) {
     require_finite(params.e, "E");
     if (!std::isfinite(params.linearity)) {
       throw Error(source, "linearity", fmt::format("a finite number, got {}", params.linearity));
+    }
+    if (!(params.e.cwiseAbs().maxCoeff() <= kMaxDistortionTerm)) {
+      throw Error(source, "E", fmt::format("pupil terms within ±{:g}, got ({}, {}, {})", kMaxDistortionTerm,
+                                           params.e.x(), params.e.y(), params.e.z()));
+    }
+    // 1: perspective, 0: fisheye (equidistant), < 0: towards orthographic.
+    if (!(std::abs(params.linearity) <= 2.0)) {
+      throw Error(source, "linearity", fmt::format("a linearity within ±2, got {}", params.linearity));
     }
     e_ = params.e;
     linearity_ = params.linearity;
@@ -349,7 +389,8 @@ CameraRay CahvorCamera::Unproject(const Vector2d& pixel) const {
   const double distorted_tangent = zeta > 0.0 ? l / zeta : kInf;
   if (params_.type == CahvorType::kCahvor) {
     const double t = InvertRadial(r_, distorted_tangent, max_tan_);
-    ray.direction = t < kInf ? Vector3d((o_ + t * n).normalized()) : n;
+    // O + t n, normalised without overflowing for t near the fold at 90°.
+    ray.direction = !(t < kInf) ? n : t > 1.0 ? Vector3d((o_ / t + n).normalized()) : Vector3d((o_ + t * n).normalized());
     return ray;
   }
   const double chi = InvertRadial(r_, distorted_tangent, max_chi_);

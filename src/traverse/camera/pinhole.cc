@@ -60,6 +60,12 @@ PinholeCamera::PinholeCamera(double fx, double fy, double cx, double cy, int wid
   RequireFinite(cy, source, "cy");
   if (width <= 0) throw Error(source, "width", fmt::format("a positive image width in pixels, got {}", width));
   if (height <= 0) throw Error(source, "height", fmt::format("a positive image height in pixels, got {}", height));
+  // Far above any camera's image: each map or image of this size is
+  // allocated (rectification maps are 12 bytes a pixel).
+  if (static_cast<int64_t>(width) * height > kMaxPinholePixels) {
+    throw Error(source, "width/height",
+                fmt::format("an image of at most {} megapixels, got {}x{}", kMaxPinholePixels / 1'000'000, width, height));
+  }
   RequireFinite(distortion.k1, source, "k1");
   RequireFinite(distortion.k2, source, "k2");
   RequireFinite(distortion.p1, source, "p1");

@@ -23,6 +23,7 @@
 // and the constructor warns when the fold lies inside the image.
 #pragma once
 
+#include <cstdint>
 #include <optional>
 #include <string>
 
@@ -43,6 +44,9 @@ struct BrownConrady {
 
   bool IsZero() const { return k1 == 0.0 && k2 == 0.0 && p1 == 0.0 && p2 == 0.0 && k3 == 0.0; }
 };
+
+// The largest image a camera may have (width x height): 100 megapixels.
+inline constexpr int64_t kMaxPinholePixels = 100'000'000;
 
 class PinholeCamera {
  public:

@@ -4,6 +4,7 @@ traverse_module(io
     dataset.cc
     devon.cc
     geotiff.cc
+    image_file.cc
     gpr_dt1.cc
     json_file.cc
     kitti.cc
@@ -12,11 +13,13 @@ traverse_module(io
     trajectory_io.cc
   DEPS
     traverse_util traverse_geometry traverse_camera
-    Eigen3::Eigen fmt::fmt spdlog::spdlog nlohmann_json::nlohmann_json opencv_core opencv_imgcodecs GDAL::GDAL
+    Eigen3::Eigen fmt::fmt spdlog::spdlog nlohmann_json::nlohmann_json opencv_core opencv_imgcodecs opencv_imgproc PNG::PNG GDAL::GDAL
   TESTS
     dataset_test.cc
     devon_test.cc
     geotiff_test.cc
+    image_file_test.cc
+    json_file_test.cc
     gpr_dt1_test.cc
     kitti_test.cc
     msl_test.cc

@@ -54,6 +54,19 @@ bool IsInsideFolder(const std::string& relative) {
   return true;
 }
 
+// The file a manifest field names, which must stay inside the dataset
+// folder like the image paths (no absolute path, no ".."): a dataset folder
+// is then self-contained, can be moved or copied whole, and reading it never
+// touches files elsewhere.
+std::filesystem::path FileInDataset(const std::filesystem::path& dir, const JsonReader& j, const std::string& key,
+                                    const std::string& fallback) {
+  const std::string relative = j.String(key, fallback);
+  if (relative.empty() || !IsInsideFolder(relative)) {
+    j.Fail(key, "a relative path inside the dataset folder (no leading / and no ..), got '" + relative + "'");
+  }
+  return dir / relative;
+}
+
 void CheckTimesIncrease(double t, double previous, size_t row, const CsvTable& table, const char* field) {
   if (row > 0 && !(t > previous)) {
     throw Error(table.source(), table.LineNumber(row), field,
@@ -257,7 +270,7 @@ Dataset ReadNativeDataset(const std::filesystem::path& dir) {
     if (ds.stereo->left == ds.stereo->right) s->Fail("right", "a camera other than the left one");
     if (ds.RightFromLeft().translation.norm() < 1e-6) s->Fail("right", "a non-zero baseline between the cameras");
   }
-  ds.frames = ReadFrames(dir / root.String("frames", "frames.csv"), ds.stereo.has_value(), any_on_mast);
+  ds.frames = ReadFrames(FileInDataset(dir, root, "frames", "frames.csv"), ds.stereo.has_value(), any_on_mast);
 
   if (const auto imu = root.Optional("imu")) {
     ImuConfig c;
@@ -268,7 +281,7 @@ Dataset ReadNativeDataset(const std::filesystem::path& dir) {
     c.accel_bias_walk = imu->Double("accel_bias_walk", 0.0);
     c.gyro_bias_walk = imu->Double("gyro_bias_walk", 0.0);
     ds.imu = c;
-    ds.imu_samples = ReadImu(dir / imu->String("file", "imu.csv"));
+    ds.imu_samples = ReadImu(FileInDataset(dir, *imu, "file", "imu.csv"));
   }
   if (const auto w = root.Optional("wheels")) {
     WheelConfig c;
@@ -276,7 +289,7 @@ Dataset ReadNativeDataset(const std::filesystem::path& dir) {
     c.wheel_radius_m = w->PositiveDouble("wheel_radius_m");
     c.track_width_m = w->PositiveDouble("track_width_m");
     ds.wheels = c;
-    ds.wheel_samples = ReadWheels(dir / w->String("file", "wheels.csv"));
+    ds.wheel_samples = ReadWheels(FileInDataset(dir, *w, "file", "wheels.csv"));
   }
   if (const auto g = root.Optional("gpr")) {
     GprConfig c;
@@ -288,13 +301,15 @@ Dataset ReadNativeDataset(const std::filesystem::path& dir) {
     c.samples_per_trace = static_cast<int>(samples);
     c.rover_from_antenna = g->Pose("rover_from_antenna");
     ds.gpr = c;
-    ds.gpr_traces = ReadGprTraces(dir / g->String("traces", "gpr/traces.csv"));
+    ds.gpr_traces = ReadGprTraces(FileInDataset(dir, *g, "traces", "gpr/traces.csv"));
   }
-  if (root.Has("groundtruth")) ds.groundtruth = ReadTumTrajectory(dir / root.String("groundtruth"));
+  if (root.Has("groundtruth")) ds.groundtruth = ReadTumTrajectory(FileInDataset(dir, root, "groundtruth", ""));
   if (const auto orbital = root.Optional("orbital")) {
     for (size_t i = 0; i < orbital->ArraySize(); ++i) {
       const nlohmann::json& v = (*orbital)[i].json();
-      if (!v.is_string()) (*orbital)[i].Fail("a raster path");
+      if (!v.is_string() || !IsInsideFolder(v.get<std::string>()) || v.get<std::string>().empty()) {
+        (*orbital)[i].Fail("a raster path inside the dataset folder (relative, no ..)");
+      }
       ds.orbital.push_back(v.get<std::string>());
     }
   }

@@ -14,6 +14,7 @@
 #include "traverse/io/json_file.h"
 #include "traverse/util/error.h"
 #include "traverse/util/log.h"
+#include "traverse/util/text.h"
 
 namespace traverse {
 namespace {
@@ -47,6 +48,7 @@ std::optional<std::pair<int64_t, int64_t>> ParseMatchFileName(const std::string&
 
 // Width and height from a binary (P5) or ASCII (P2) PGM header.
 std::pair<int, int> ReadPgmSize(const std::filesystem::path& file) {
+  RequireRegularFile(file);
   std::ifstream in(file, std::ios::binary);
   if (!in) throw Error(file.string(), "", "a readable file");
   std::string head(512, '\0');
@@ -136,7 +138,9 @@ std::vector<MatchQuad> ReadDevonMatches(const std::filesystem::path& file) {
 
 bool LooksLikeDevonSequence(const std::filesystem::path& dir) {
   std::error_code ec;
-  return std::filesystem::is_regular_file(dir / "calibration.json", ec) &&
+  // Any file type at calibration.json: a FIFO or folder there is then
+  // refused by name by ReadDevonCalibration, not taken for another layout.
+  return std::filesystem::exists(std::filesystem::symlink_status(dir / "calibration.json", ec)) &&
          std::filesystem::is_directory(dir / "images", ec) && std::filesystem::is_directory(dir / "matches", ec);
 }
 
@@ -160,7 +164,8 @@ DevonSequence ReadDevonSequence(const std::filesystem::path& dir) {
 
   for (const auto& entry : std::filesystem::directory_iterator(images)) {
     const std::string name = entry.path().filename().string();
-    if (!entry.is_regular_file() || !name.starts_with(kImagePrefix) || !name.ends_with(kImageSuffix)) continue;
+    if (!name.starts_with(kImagePrefix) || !name.ends_with(kImageSuffix)) continue;
+    RequireRegularFile(entry.path());  // a FIFO or folder named like a frame is not skipped silently
     const auto id = ParseId(std::string_view(name).substr(
         kImagePrefix.size(), name.size() - kImagePrefix.size() - kImageSuffix.size()));
     if (!id) throw Error(entry.path().string(), "file name", "grey-rectified-left-NNNNNN.pgm with a numeric NNNNNN");
@@ -192,8 +197,10 @@ DevonSequence ReadDevonSequence(const std::filesystem::path& dir) {
   // Every match file that parses as AAAAAA_BBBBBB.csv, by its pair of ids.
   std::map<std::pair<int64_t, int64_t>, std::filesystem::path> files;
   for (const auto& entry : std::filesystem::directory_iterator(matches)) {
-    if (!entry.is_regular_file()) continue;
-    if (const auto ids = ParseMatchFileName(entry.path().filename().string())) files[*ids] = entry.path();
+    if (const auto ids = ParseMatchFileName(entry.path().filename().string())) {
+      RequireRegularFile(entry.path());
+      files[*ids] = entry.path();
+    }
   }
   for (size_t k = 0; k + 1 < seq.frames.size(); ++k) {
     const int64_t a = seq.frames[k].id;

@@ -14,7 +14,13 @@
 
 namespace traverse {
 
-// Parses a JSON file; syntax errors become Error with the line number.
+// The deepest nesting of arrays and objects a JSON input may have; none of
+// ours comes near it, and values much deeper would overflow the stack of
+// the library's recursive copy and print.
+inline constexpr int kMaxJsonDepth = 100;
+
+// Parses a JSON file; syntax errors become Error with the line number, as do
+// numbers beyond double range and nesting deeper than kMaxJsonDepth.
 nlohmann::json ReadJsonFile(const std::filesystem::path& path);
 nlohmann::json ParseJson(const std::string& text, const std::string& source);
 

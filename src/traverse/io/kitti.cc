@@ -3,8 +3,10 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <opencv2/imgcodecs.hpp>
+#include <cmath>
+#include <optional>
 
+#include "traverse/io/image_file.h"
 #include "traverse/io/trajectory_io.h"
 #include "traverse/util/error.h"
 #include "traverse/util/log.h"
@@ -27,7 +29,8 @@ std::vector<std::string> ListImages(const std::filesystem::path& dir) {
   std::vector<std::string> names;
   for (const auto& entry : std::filesystem::directory_iterator(dir)) {
     const std::string ext = entry.path().extension().string();
-    if (entry.is_regular_file() && (ext == ".png" || ext == ".PNG" || ext == ".pgm")) {
+    if (ext == ".png" || ext == ".PNG" || ext == ".pgm") {
+      RequireRegularFile(entry.path());  // a FIFO or folder named like a frame is not skipped silently
       names.push_back(entry.path().filename().string());
     }
   }
@@ -77,9 +80,20 @@ KittiCalibration ParseKittiCalibration(std::string_view text, const std::string&
   if (!(p(0, 0) > 0 && p(1, 1) > 0) || p(0, 1) != 0 || p(1, 0) != 0 || p(2, 0) != 0 || p(2, 1) != 0 || p(2, 2) != 1) {
     throw Error(source, "P0", "a rectified projection matrix [fx 0 cx tx; 0 fy cy ty; 0 0 1 tz] with fx, fy > 0");
   }
-  if (calib.has_p1 && !(calib.p1(0, 3) < 0)) {
-    throw Error(source, "P1", fmt::format("a right camera with positive baseline (P1[0][3] = -fx*B < 0), got {}",
-                                          calib.p1(0, 3)));
+  if (calib.has_p1) {
+    const Matrix3x4d& q = calib.p1;
+    if (!(q(0, 0) > 0 && q(1, 1) > 0) || q(0, 1) != 0 || q(1, 0) != 0 || q(2, 0) != 0 || q(2, 1) != 0 || q(2, 2) != 1) {
+      throw Error(source, "P1", "a rectified projection matrix [fx 0 cx tx; 0 fy cy ty; 0 0 1 tz] with fx, fy > 0");
+    }
+    if (!(q(0, 3) < 0)) {
+      throw Error(source, "P1", fmt::format("a right camera with positive baseline (P1[0][3] = -fx*B < 0), got {}",
+                                            q(0, 3)));
+    }
+    // A baseline of a rover or car rig, not what a denormal fx makes of it.
+    const double baseline = -q(0, 3) / q(0, 0);
+    if (!std::isfinite(baseline) || baseline > 1000.0) {
+      throw Error(source, "P1", fmt::format("a stereo baseline -P1[0][3] / P1[0][0] of at most 1000 m, got {}", baseline));
+    }
   }
   return calib;
 }
@@ -106,13 +120,18 @@ Dataset ReadKittiDataset(const std::filesystem::path& dir) {
 
   const std::vector<std::string> left = ListImages(left_dir);
   if (left.empty()) throw Error(left_dir.string(), "", "PNG images");
-  const cv::Mat first = cv::imread((left_dir / left.front()).string(), cv::IMREAD_UNCHANGED);
-  if (first.empty()) throw Error((left_dir / left.front()).string(), "", "a readable image");
+  std::optional<cv::Size> first = ReadImageFileSize(left_dir / left.front());
+  if (!first) {
+    std::string why;
+    const cv::Mat decoded = ReadGreyImageFile(left_dir / left.front(), &why);
+    if (decoded.empty()) throw Error((left_dir / left.front()).string(), "", "a readable image (" + why + ")");
+    first = decoded.size();
+  }
 
   const Matrix3x4d& p0 = calib.p0;
   DatasetCamera cam_left;
   cam_left.name = "left";
-  cam_left.intrinsics = PinholeCamera(p0(0, 0), p0(1, 1), p0(0, 2), p0(1, 2), first.cols, first.rows, {}, calib_path);
+  cam_left.intrinsics = PinholeCamera(p0(0, 0), p0(1, 1), p0(0, 2), p0(1, 2), first->width, first->height, {}, calib_path);
   cam_left.rover_from_camera = KittiRoverFromCamera();
   cam_left.rectified = true;
   ds.cameras.push_back(cam_left);
@@ -127,7 +146,7 @@ Dataset ReadKittiDataset(const std::filesystem::path& dir) {
     DatasetCamera cam_right = cam_left;
     cam_right.name = "right";
     const Matrix3x4d& p1 = calib.p1;
-    cam_right.intrinsics = PinholeCamera(p1(0, 0), p1(1, 1), p1(0, 2), p1(1, 2), first.cols, first.rows, {}, calib_path);
+    cam_right.intrinsics = PinholeCamera(p1(0, 0), p1(1, 1), p1(0, 2), p1(1, 2), first->width, first->height, {}, calib_path);
     // The right camera sits `baseline` metres along the left camera's x axis.
     cam_right.rover_from_camera = cam_left.rover_from_camera * Rigid3d(Eigen::Quaterniond::Identity(),
                                                                         Eigen::Vector3d(baseline, 0, 0));

@@ -12,6 +12,7 @@
 
 #include "traverse/util/check.h"
 #include "traverse/util/error.h"
+#include "traverse/util/text.h"
 
 namespace traverse {
 namespace {
@@ -828,9 +829,9 @@ Pds3Label Pds3Label::Parse(std::string_view text, const std::filesystem::path& l
 }
 
 Pds3Label Pds3Label::Read(const std::filesystem::path& path, size_t max_label_bytes) {
-  std::error_code ec;
+  RequireRegularFile(path);
   std::ifstream in(path, std::ios::binary);
-  if (!in || std::filesystem::is_directory(path, ec)) throw Error(path.string(), "", "a readable file");
+  if (!in) throw Error(path.string(), "", "a readable file");
   std::string buffer(max_label_bytes, '\0');
   in.read(buffer.data(), static_cast<std::streamsize>(buffer.size()));
   buffer.resize(static_cast<size_t>(in.gcount()));
@@ -1050,6 +1051,17 @@ Pds3Image ReadPds3Image(const Pds3Label& label) {
   const std::optional<uint64_t> needed =
       image_bytes ? CheckedAdd(image.location.offset, *image_bytes) : std::optional<uint64_t>();
   if (!needed) throw Error(label_file, object.line, "IMAGE", "an image size that fits 64 bits");
+  // Before the data file's size is even looked at: a label may not ask for
+  // more memory than any real product needs (a sparse data file of that
+  // size would pass the size check below).
+  if (const uint64_t pixel_bytes = static_cast<uint64_t>(lines) * row_bytes; pixel_bytes > kMaxPds3ImageBytes) {
+    throw Error(label_file, label.Find("IMAGE/LINES")->line, "IMAGE/LINES",
+                "an image of at most " + std::to_string(kMaxPds3ImageBytes >> 20) + " MiB (LINES x LINE_SAMPLES x " +
+                    "SAMPLE_BITS / 8), got " + std::to_string(pixel_bytes >> 20) + " MiB (" + std::to_string(lines) +
+                    " x " + std::to_string(samples) + " x " + std::to_string(sample_bytes) + ")");
+  }
+  std::error_code exists_ec;
+  if (std::filesystem::exists(image.location.file, exists_ec)) RequireRegularFile(image.location.file, "^IMAGE");
 
   std::error_code ec;
   const uint64_t file_size = std::filesystem::file_size(image.location.file, ec);

@@ -195,11 +195,16 @@ struct Pds3Image {
   Pds3Pointer location;  // where the pixels were read from
 };
 
+// The largest image a label may ask for, 4 GiB of samples: above any single
+// PDS3 product of the cameras we read, and refused before allocating.
+inline constexpr uint64_t kMaxPds3ImageBytes = uint64_t{1} << 32;
+
 // Reads the IMAGE object of the product whose label is at `label_path`
 // (attached: the .IMG itself; detached: the .LBL). Supports BANDS = 1,
 // SAMPLE_BITS 8/16/32/64 and LINE_PREFIX_BYTES / LINE_SUFFIX_BYTES. Checks
 // the data file is long enough before reading (Error naming the file and the
-// byte count it needs) and never reads past its end.
+// byte count it needs) and never reads past its end; a label asking for more
+// than kMaxPds3ImageBytes is refused before anything is allocated.
 Pds3Image ReadPds3Image(const std::filesystem::path& label_path);
 Pds3Image ReadPds3Image(const Pds3Label& label);
 

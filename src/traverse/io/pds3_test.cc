@@ -504,6 +504,30 @@ TEST(Pds3ImageTest, SkipsLinePrefixAndSuffixBytes) {
   EXPECT_EQ(image.pixels.at<uint8_t>(1, 2), '6');
 }
 
+// A label may not ask for more than kMaxPds3ImageBytes, whatever the data
+// file's size (a sparse file passes any size check): refused before
+// anything is allocated, naming LINES and the sizes.
+TEST(Pds3ImageTest, AbsurdImageSizesAreRefusedBeforeAllocating) {
+  testing::TempDir dir;
+  const auto label = [](const std::string& lines, const std::string& samples, int bits) {
+    return "RECORD_BYTES = 64\n^IMAGE = 257 <BYTES>\nOBJECT = IMAGE\n LINES = " + lines + "\n LINE_SAMPLES = " +
+           samples + "\n SAMPLE_TYPE = MSB_UNSIGNED_INTEGER\n SAMPLE_BITS = " + std::to_string(bits) +
+           "\nEND_OBJECT = IMAGE\n";
+  };
+  const std::filesystem::path huge = WriteAttached(dir, "h.img", label("200000", "200000", 16), 256, "xx");
+  std::error_code ec;
+  std::filesystem::resize_file(huge, uintmax_t{80'000'000'256}, ec);  // sparse
+  EXPECT_EQ(ErrorMessage([&] { ReadPds3Image(huge); }),
+            huge.string() + ":4: IMAGE/LINES: expected an image of at most 4096 MiB (LINES x LINE_SAMPLES x "
+                            "SAMPLE_BITS / 8), got 76293 MiB (200000 x 200000 x 2)");
+  std::filesystem::remove(huge);
+  // Just above the bound, and the largest side PDS3 allows with one sample per line.
+  EXPECT_THAT(ErrorMessage([&] { ReadPds3Image(WriteAttached(dir, "a.img", label("65537", "65536", 8), 256, "")); }),
+              HasSubstr("IMAGE/LINES: expected an image of at most 4096 MiB"));
+  EXPECT_THAT(ErrorMessage([&] { ReadPds3Image(WriteAttached(dir, "b.img", label("2147483647", "1", 8), 256, "")); }),
+              HasSubstr("IMAGE: expected 2147483903 bytes"));  // 2 GiB asked, within the bound: the size check speaks
+}
+
 TEST(Pds3ImageTest, DetachedLabelFindsItsDataFileIgnoringCase) {
   testing::TempDir dir;
   testing::WriteText(dir / "scene.lbl",

@@ -9,6 +9,8 @@
 #include <opencv2/imgproc.hpp>
 
 #include "traverse/geometry/se3.h"
+#include "traverse/io/image_file.h"
+#include "traverse/util/text.h"
 #include "traverse/util/error.h"
 
 namespace traverse {
@@ -24,30 +26,45 @@ bool AlreadyRectified(const PinholeCamera& l, const PinholeCamera& r, const Rigi
 
 }  // namespace
 
-cv::Mat ReadGreyImage(const std::filesystem::path& path) {
-  cv::Mat img = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
-  if (img.empty()) return img;
-  if (img.channels() == 3) cv::cvtColor(img, img, cv::COLOR_BGR2GRAY);
-  if (img.channels() == 4) cv::cvtColor(img, img, cv::COLOR_BGRA2GRAY);
-  if (img.depth() == CV_16U) img.convertTo(img, CV_8U, 1.0 / 257.0);
-  if (img.type() != CV_8UC1) return {};
-  return img;
-}
+cv::Mat ReadGreyImage(const std::filesystem::path& path, std::string* why) { return ReadGreyImageFile(path, why); }
 
-void CheckImagesExist(const Dataset& ds, int frames, bool stereo) {
-  for (int k = 0; k < frames; ++k) {
-    const Frame& f = ds.frames[static_cast<size_t>(k)];
-    for (const std::string* name : {&f.left, &f.right}) {
-      if (name == &f.right && !stereo) continue;
-      if (name->empty()) {
-        throw Error((ds.root / "frames.csv").string(),
-                    fmt::format("frame {} {}", f.index, name == &f.left ? "left" : "right"), "an image path");
+void CheckImageFiles(const Dataset& ds, int frames, const std::vector<const DatasetCamera*>& cameras) {
+  const std::string frames_csv = (ds.root / "frames.csv").string();
+  for (size_t c = 0; c < cameras.size(); ++c) {
+    const PinholeCamera& k = cameras[c]->intrinsics;
+    const cv::Size calibrated(k.width(), k.height());
+    int other_size = 0;
+    std::string example;
+    for (int i = 0; i < frames; ++i) {
+      const Frame& f = ds.frames[static_cast<size_t>(i)];
+      const std::string& name = c == 0 ? f.left : f.right;
+      const char* side = c == 0 ? "left" : "right";
+      if (name.empty()) throw Error(frames_csv, fmt::format("frame {} {}", f.index, side), "an image path");
+      const std::filesystem::path path = ds.ImagePath(name);
+      if (!std::filesystem::exists(path)) {
+        throw Error(path.string(), fmt::format("frame {}", f.index), "an existing image file");
       }
-      if (!std::filesystem::exists(ds.ImagePath(*name))) {
-        throw Error(ds.ImagePath(*name).string(), fmt::format("frame {}", f.index), "an existing image file");
+      RequireRegularFile(path, fmt::format("frame {}", f.index));
+      const std::optional<cv::Size> size = ReadImageFileSize(path);
+      if (size && *size != calibrated) {
+        if (other_size++ == 0) example = fmt::format("{} is {}x{}", path.string(), size->width, size->height);
       }
     }
+    // One odd frame is a flagged bad frame when it comes; a camera none of
+    // whose images has its calibrated size is a dataset that cannot be right.
+    if (frames > 0 && other_size == frames) {
+      throw Error((ds.root / "dataset.json").string(), "cameras." + cameras[c]->name + ".width/height",
+                  fmt::format("the size of the camera's images, {}x{} px as calibrated, but all {} of its frames "
+                              "differ ({})",
+                              calibrated.width, calibrated.height, frames, example));
+    }
   }
+}
+
+std::string SizeMismatch(const cv::Mat& image, const PinholeCamera& camera, const char* which) {
+  if (image.empty() || (image.cols == camera.width() && image.rows == camera.height())) return {};
+  return fmt::format("{} image of {}x{} px, calibrated {}x{}", which, image.cols, image.rows, camera.width(),
+                     camera.height());
 }
 
 StereoImageSource::StereoImageSource(const Dataset& ds) : dataset_(&ds) {
@@ -55,6 +72,8 @@ StereoImageSource::StereoImageSource(const Dataset& ds) : dataset_(&ds) {
   if (!ds.stereo) throw Error(manifest, "stereo", "a stereo pair (left and right camera) for --method stereo");
   const DatasetCamera& left = ds.Camera(ds.stereo->left);
   const DatasetCamera& right = ds.Camera(ds.stereo->right);
+  left_ = &left;
+  right_ = &right;
   if (left.on_mast != right.on_mast) {
     throw Error(manifest, "cameras", "both stereo cameras on the mast or both on the body");
   }
@@ -80,7 +99,23 @@ Rigid3d StereoImageSource::left_from_rect() const {
 }
 
 StereoImages StereoImageSource::Decode(const Frame& frame) const {
-  return {ReadGreyImage(dataset_->ImagePath(frame.left)), ReadGreyImage(dataset_->ImagePath(frame.right))};
+  StereoImages out;
+  std::string why_left, why_right;
+  out.left = ReadGreyImage(dataset_->ImagePath(frame.left), &why_left);
+  out.right = ReadGreyImage(dataset_->ImagePath(frame.right), &why_right);
+  if (out.left.empty()) {
+    out.problem = "unreadable left image " + frame.left + " (" + why_left + ")";
+  } else if (out.right.empty()) {
+    out.problem = "unreadable right image " + frame.right + " (" + why_right + ")";
+  } else {
+    out.problem = SizeMismatch(out.left, left_->intrinsics, "left");
+    if (out.problem.empty()) out.problem = SizeMismatch(out.right, right_->intrinsics, "right");
+  }
+  if (!out.problem.empty()) {  // logged by the runner with the step's failure
+    out.left.release();
+    out.right.release();
+  }
+  return out;
 }
 
 void StereoImageSource::Rectify(StereoImages* images) const {
@@ -99,9 +134,16 @@ MonoImageSource::MonoImageSource(const PinholeCamera& raw)
   }
 }
 
-cv::Mat MonoImageSource::Read(const std::filesystem::path& path) const {
-  cv::Mat img = ReadGreyImage(path);
-  if (!img.empty() && !map1_.empty()) {
+cv::Mat MonoImageSource::Read(const std::filesystem::path& path, std::string* problem) const {
+  std::string why;
+  cv::Mat img = ReadGreyImage(path, &why);
+  std::string trouble = img.empty() ? "unreadable image " + path.filename().string() + " (" + why + ")"
+                                    : SizeMismatch(img, ideal_, "an");
+  if (!trouble.empty()) {
+    if (problem != nullptr) *problem = trouble;
+    return {};
+  }
+  if (!map1_.empty()) {
     cv::Mat u;
     cv::remap(img, u, map1_, map2_, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
     img = u;

@@ -9,12 +9,15 @@
 //   source.Rectify(&pair);                             // no-op for an already rectified rig
 //   vo.Process(k, pair.left, pair.right);
 //
-// An undecodable image yields an empty cv::Mat (the step then fails and is
-// flagged); a missing image file is bad input (CheckImagesExist).
+// An undecodable image, or one of another size than calibrated, yields empty
+// images and a reason (the step then fails and is flagged); a missing or
+// non-regular image file is bad input (CheckImageFiles).
 #pragma once
 
 #include <filesystem>
 #include <optional>
+#include <string>
+#include <vector>
 
 #include <Eigen/Core>
 #include <opencv2/core/mat.hpp>
@@ -28,15 +31,23 @@
 namespace traverse {
 
 // The image at `path` as 8-bit grey (colour converted, 16-bit scaled by
-// 1/257); empty when it cannot be decoded or has another type.
-cv::Mat ReadGreyImage(const std::filesystem::path& path);
+// 1/257); empty when it cannot be decoded or has another type, with the
+// reason in `why` when given (io/image_file.h).
+cv::Mat ReadGreyImage(const std::filesystem::path& path, std::string* why = nullptr);
 
-// Throws Error naming frames.csv or the file when one of the first `frames`
-// frames lacks an image path or its image file (the right one too when `stereo`).
-void CheckImagesExist(const Dataset& dataset, int frames, bool stereo);
+// Before any work, for the first `frames` frames and each of `cameras`
+// (left images for cameras[0], right for cameras[1]): throws Error naming
+// frames.csv or the file when an image path is empty, its file missing or
+// not a regular file (a FIFO, a device, a folder), and naming dataset.json
+// when every image of a camera has another size than its calibration (a
+// single odd frame is flagged when it is processed).
+void CheckImageFiles(const Dataset& dataset, int frames, const std::vector<const DatasetCamera*>& cameras);
 
 struct StereoImages {
-  cv::Mat left, right;  // 8-bit grey; empty when undecodable
+  cv::Mat left, right;  // 8-bit grey; both empty when `problem` is set
+  // Why the pair cannot be used: an undecodable image, or one whose size is
+  // not its camera's calibrated size. Empty for a good pair.
+  std::string problem;
 };
 
 // The dataset's stereo pair, rectified when it is not already.
@@ -59,6 +70,8 @@ class StereoImageSource {
 
  private:
   const Dataset* dataset_;
+  const DatasetCamera* left_ = nullptr;
+  const DatasetCamera* right_ = nullptr;
   RectifiedGeometry geometry_;
   std::optional<RectifiedStereo> rectification_;
   Eigen::Matrix3d rect_from_left_ = Eigen::Matrix3d::Identity();
@@ -69,8 +82,9 @@ class MonoImageSource {
  public:
   explicit MonoImageSource(const PinholeCamera& camera);
   const PinholeCamera& ideal() const { return ideal_; }
-  // Decodes and undistorts; empty when undecodable.
-  cv::Mat Read(const std::filesystem::path& path) const;
+  // Decodes and undistorts; empty when undecodable or of another size than
+  // the camera's, with the reason in `problem` when given.
+  cv::Mat Read(const std::filesystem::path& path, std::string* problem = nullptr) const;
 
  private:
   PinholeCamera ideal_;

@@ -926,9 +926,13 @@ MonoVoStep MonoVisualOdometry::Process(int64_t id, const cv::Mat& image, const s
     return done();
   }
   if (image.cols != s.camera.width() || image.rows != s.camera.height()) {
-    throw Error("mono frame", std::to_string(id),
-                fmt::format("{}x{} pixels as calibrated, got {}x{}", s.camera.width(), s.camera.height(), image.cols,
-                            image.rows));
+    // A frame of another size is a bad frame like an unreadable one (the
+    // runner refuses a dataset none of whose frames has the calibrated size).
+    step.reason = fmt::format("image of {}x{} px, calibrated {}x{}", image.cols, image.rows, s.camera.width(),
+                              s.camera.height());
+    ++s.frames_since_good;
+    s.lost = true;
+    return done();
   }
   if (ImageStddev(image) < s.options.min_image_stddev) {
     step.reason = "black or featureless frame";

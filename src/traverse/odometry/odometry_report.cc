@@ -28,6 +28,8 @@ nlohmann::json FrameJson(const FrameRecord& f) {
   if (f.status == FrameStatus::kFallback) {
     j["fallback"] = FallbackName(f.fallback);
     j["reason"] = f.reason;
+  } else if (!f.reason.empty()) {
+    j["reason"] = f.reason;  // the first frame, unusable as the reference
   }
   j["pose"] = PoseToJson(f.world_from_rover);
   return j;

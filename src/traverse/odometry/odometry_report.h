@@ -76,7 +76,7 @@ struct FrameRecord {
   Rigid3d rover_from_camera;
   FrameStatus status = FrameStatus::kOrigin;
   Fallback fallback = Fallback::kNone;
-  std::string reason;  // why the step failed (kFallback)
+  std::string reason;  // why the step failed (kFallback), or why the first frame is not usable (kOrigin)
   // The measured step rover_ref_from_rover with its 6×6 covariance, when
   // status == kEstimated and the method gives one (stereo VO, Devon).
   int64_t reference_index = -1;  // position in `frames` of the reference frame (-1: none)

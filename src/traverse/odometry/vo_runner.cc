@@ -14,6 +14,7 @@
 #include "traverse/util/error.h"
 #include "traverse/util/options.h"
 #include "traverse/util/stopwatch.h"
+#include "traverse/util/text.h"
 
 namespace traverse {
 namespace {
@@ -66,7 +67,11 @@ class CameraOdometryLoop {
       total_ms += step.ms;
       record.ms = step.ms;
       if (k == 0) {
-        record.status = FrameStatus::kOrigin;
+        record.status = FrameStatus::kOrigin;  // the origin of the trajectory, measured or not
+        if (!step.ok && !step.reason.empty()) {
+          record.reason = step.reason;
+          spdlog::warn("frame {} (t = {:.3f} s): not usable as the first reference ({})", f.index, f.t, step.reason);
+        }
       } else if (step.ok) {
         Compose(k, step, &record);
       } else {
@@ -189,7 +194,6 @@ void RunMono(const Dataset& ds, int n, const OdometryRunOptions& options, const 
              const OdometryProgress& progress, OdometryReport* report) {
   const std::string manifest = (ds.root / "dataset.json").string();
   const DatasetCamera& camera = ds.LeftCamera();
-  CheckImagesExist(ds, n, false);
   const MonoImageSource source(camera.intrinsics);
   const Rigid3d rover_from_cam0 = ds.RoverFromCamera(camera, ds.frames[0]);
   CameraPlane plane;
@@ -200,7 +204,9 @@ void RunMono(const Dataset& ds, int n, const OdometryRunOptions& options, const 
     if (!std::filesystem::is_regular_file(options.ground_target)) {
       throw Error(options.ground_target, "--ground-target", "an existing image file of the chessboard on the ground");
     }
-    const cv::Mat target = source.Read(options.ground_target);
+    std::string problem;
+    const cv::Mat target = source.Read(options.ground_target, &problem);
+    if (target.empty()) throw Error(options.ground_target, "--ground-target", "a usable image: " + problem);
     plane = PlaneFromChessboard(target, source.ideal(), options.target_cols, options.target_rows,
                                 options.target_square_m, options.ground_target);
     settings.plane = "chessboard";
@@ -228,9 +234,11 @@ void RunMono(const Dataset& ds, int n, const OdometryRunOptions& options, const 
   method.reference_id = [&] { return vo.reference_id(); };
   method.constant_velocity_prior = false;
   method.step = [&](int k, const Frame& f, const std::optional<Rigid3d>& prior, FrameRecord* record) {
-    const cv::Mat img = source.Read(ds.ImagePath(f.left));
+    std::string problem;
+    const cv::Mat img = source.Read(ds.ImagePath(f.left), &problem);
     const Stopwatch::TimePoint t0 = Stopwatch::Now();
     MonoVoStep s = vo.Process(k, img, prior);
+    if (!problem.empty()) s.reason = problem;  // more precise than "unreadable frame"
     CameraStep out{s.ok, s.reference_id, s.motion, std::nullopt, s.reason, MsSince(t0)};
     record->mono = std::move(s);
     return out;
@@ -242,7 +250,6 @@ void RunMono(const Dataset& ds, int n, const OdometryRunOptions& options, const 
 void RunStereo(const Dataset& ds, int n, const OdometryRunOptions& options, const std::optional<DeadReckoning>& dr,
                const OdometryProgress& progress, OdometryReport* report) {
   const StereoImageSource source(ds);
-  CheckImagesExist(ds, n, true);
   spdlog::info("stereo odometry on '{}': {} frames, {} features, f = {:.1f} px, b = {:.3f} m", ds.name, n,
                EnumName(options.stereo.detector, kFeatureDetectorNames), source.geometry().fx_px,
                source.geometry().baseline_m);
@@ -265,6 +272,7 @@ void RunStereo(const Dataset& ds, int n, const OdometryRunOptions& options, cons
     const Stopwatch::TimePoint t0 = Stopwatch::Now();
     source.Rectify(&images);
     StereoVoStep s = vo.Process(k, images.left, images.right, prior);
+    if (!images.problem.empty()) s.reason = images.problem;  // more precise than "unreadable frame"
     CameraStep out{s.ok, s.reference_id, s.motion, std::nullopt, s.reason, MsSince(t0)};
     if (s.ok) out.covariance = s.covariance;
     record->stereo = std::move(s);
@@ -309,11 +317,32 @@ int FramesToProcess(const Dataset& ds, const OdometryRunOptions& options) {
   return options.max_frames > 0 ? std::min(options.max_frames, all) : all;
 }
 
-OdometryReport RunOdometry(const Dataset& ds, const OdometryRunOptions& options, const OdometryProgress& progress) {
+void CheckOdometryInput(const Dataset& ds, const OdometryRunOptions& options) {
   options.Check();
   const std::string manifest = (ds.root / "dataset.json").string();
   const int n = FramesToProcess(ds, options);
   if (n < 1) throw Error(manifest, "frames", "at least one frame");
+  switch (options.method) {
+    case OdometryMethod::kDeadReckoning:
+      if (!ds.wheels || ds.wheel_samples.size() < 2) {
+        throw Error(manifest, "wheels", "wheel odometry (wheels.csv) for --method deadreckoning");
+      }
+      break;
+    case OdometryMethod::kMono:
+      if (!options.ground_target.empty()) RequireRegularFile(options.ground_target, "--ground-target");
+      CheckImageFiles(ds, n, {&ds.LeftCamera()});
+      break;
+    case OdometryMethod::kStereo:
+      (void)StereoImageSource(ds);  // the rig's checks
+      CheckImageFiles(ds, n, {&ds.Camera(ds.stereo->left), &ds.Camera(ds.stereo->right)});
+      break;
+  }
+}
+
+OdometryReport RunOdometry(const Dataset& ds, const OdometryRunOptions& options, const OdometryProgress& progress) {
+  CheckOdometryInput(ds, options);
+  const std::string manifest = (ds.root / "dataset.json").string();
+  const int n = FramesToProcess(ds, options);
   OdometryReport report;
   report.settings.method = options.method;
   report.settings.dataset = ds.root.string();

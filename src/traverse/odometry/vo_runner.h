@@ -77,6 +77,12 @@ using OdometryProgress = std::function<void(int, int)>;
 OdometryReport RunOdometry(const Dataset& dataset, const OdometryRunOptions& options,
                            const OdometryProgress& progress = {});
 
+// Every check RunOdometry makes before its first frame, without doing any
+// work: the options, the method's needs (a stereo rig, wheels), and the
+// image files of the frames to process (CheckImageFiles). Throws Error.
+// Commands call it before they create any output.
+void CheckOdometryInput(const Dataset& dataset, const OdometryRunOptions& options);
+
 // The frames RunOdometry processes: all, or the first options.max_frames.
 int FramesToProcess(const Dataset& dataset, const OdometryRunOptions& options);
 

@@ -103,6 +103,9 @@ void SimulateOptions::Bind(OptionsBinder& b) {
 }
 
 void SimulateOptions::Check() const {
+  if (num_threads < 0 || num_threads > 1024) {
+    throw OptionError("SimulateOptions", "num_threads", fmt::format("0 (all cores) to 1024 threads, got {}", num_threads));
+  }
   if (bake_cache_mb < 64) {
     throw OptionError("SimulateOptions", "bake_cache_mb", fmt::format("at least 64 MB, got {}", bake_cache_mb));
   }

@@ -49,6 +49,8 @@
 
 #include <CLI/CLI.hpp>
 #include <cctype>
+#include <cmath>
+#include <cstdlib>
 #include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -119,6 +121,42 @@ E ParseEnum(std::string_view text, const EnumNames<E>& names, const std::string&
   if (const std::optional<E> v = FindEnum(text, names)) return *v;
   throw OptionError(owner, field, "one of " + EnumChoices(names) + "; got '" + std::string(text) + "'");
 }
+
+namespace internal {
+
+template <typename T>
+struct OptionElement {
+  using type = T;
+};
+template <typename T>
+struct OptionElement<std::vector<T>> {
+  using type = T;
+};
+
+// "expected a finite number, got 'nan'" for nan, inf and the like.
+inline CLI::Validator FiniteNumber() {
+  return CLI::Validator(
+      [](std::string& text) -> std::string {
+        char* end = nullptr;
+        const double v = std::strtod(text.c_str(), &end);
+        if (end != text.c_str() && !std::isfinite(v)) return "expected a finite number, got '" + text + "'";
+        return "";
+      },
+      "", "finite");
+}
+
+// "expected a whole number >= 0, got '-1'" before it is wrapped around.
+inline CLI::Validator NonNegativeInteger() {
+  return CLI::Validator(
+      [](std::string& text) -> std::string {
+        const size_t start = text.find_first_not_of(" \t");
+        if (start != std::string::npos && text[start] == '-') return "expected a whole number >= 0, got '" + text + "'";
+        return "";
+      },
+      "", "unsigned");
+}
+
+}  // namespace internal
 
 // ---------------------------------------------------------------------------
 // The binder
@@ -208,6 +246,13 @@ class OptionsBinder : private internal::OptionFlagResolver {
   template <typename T>
   CLI::Option* Add(const std::string& name, T* value, const std::string& help) {
     CLI::Option* opt = app_->add_option("--" + prefix_ + name, *value, help)->capture_default_str()->group(group_);
+    // What the parser would accept but no option means: "nan" or "inf" for
+    // a real number, a negative number wrapped into an unsigned one.
+    using Element = typename internal::OptionElement<T>::type;
+    if constexpr (std::is_floating_point_v<Element>) opt->check(internal::FiniteNumber());
+    if constexpr (std::is_integral_v<Element> && std::is_unsigned_v<Element> && !std::is_same_v<Element, bool>) {
+      opt->check(internal::NonNegativeInteger());
+    }
     settings_.emplace_back(prefix_ + name, [value]() { return nlohmann::json(*value); });
     return opt;
   }

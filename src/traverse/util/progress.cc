@@ -13,7 +13,16 @@ Progress::Progress(std::string label, int64_t total, Mode mode, std::FILE* out)
   start_ = last_draw_ = std::chrono::steady_clock::now();
 }
 
-Progress::~Progress() { Finish(); }
+// Unfinished (a run that failed): no "done" line; a bar is ended so that
+// the error line starts a line of its own.
+Progress::~Progress() {
+  if (finished_) return;
+  finished_ = true;
+  if (mode_ == Mode::kBar && drawn_) {
+    std::fputc('\n', out_);
+    std::fflush(out_);
+  }
+}
 
 void Progress::Advance(int64_t n) {
   done_ = std::min(total_, done_ + n);
@@ -40,6 +49,7 @@ void Progress::Finish() {
 }
 
 void Progress::Draw(bool final_line) {
+  drawn_ = true;
   const double frac = total_ > 0 ? static_cast<double>(done_) / static_cast<double>(total_) : 1.0;
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
   if (mode_ == Mode::kBar) {

@@ -24,6 +24,8 @@ class Progress {
   Progress& operator=(const Progress&) = delete;
 
   void Advance(int64_t n = 1);
+  // Prints the final line. A Progress destroyed unfinished (the work failed)
+  // prints no "done".
   void Finish();
 
   int64_t done() const { return done_; }
@@ -37,6 +39,7 @@ class Progress {
   int64_t done_ = 0;
   int last_decile_ = -1;
   bool finished_ = false;
+  bool drawn_ = false;
   Mode mode_;
   std::FILE* out_;
   std::chrono::steady_clock::time_point start_;

@@ -10,7 +10,42 @@
 
 namespace traverse {
 
+void RequireRegularFile(const std::filesystem::path& path, const std::string& field) {
+  std::error_code ec;
+  const std::filesystem::file_status st = std::filesystem::status(path, ec);
+  const char* got = nullptr;
+  switch (st.type()) {
+    case std::filesystem::file_type::regular:
+      return;
+    case std::filesystem::file_type::not_found:
+      throw Error(path.string(), field, "a readable file");
+    case std::filesystem::file_type::directory:
+      got = "a folder";
+      break;
+    case std::filesystem::file_type::fifo:
+      got = "a named pipe (FIFO)";
+      break;
+    case std::filesystem::file_type::character:
+    case std::filesystem::file_type::block:
+      got = "a device";
+      break;
+    case std::filesystem::file_type::socket:
+      got = "a socket";
+      break;
+    default:
+      throw Error(path.string(), field, "a regular file (" + (ec ? ec.message() : std::string("cannot tell its type")) + ")");
+  }
+  throw Error(path.string(), field, std::string("a regular file, got ") + got);
+}
+
 std::string ReadFileBytes(const std::filesystem::path& path) {
+  RequireRegularFile(path);
+  std::error_code ec;
+  const uintmax_t size = std::filesystem::file_size(path, ec);
+  if (!ec && size > kMaxTextFileBytes) {
+    throw Error(path.string(), "", "a file of at most " + std::to_string(kMaxTextFileBytes >> 20) + " MiB, got " +
+                                       std::to_string(size >> 20) + " MiB");
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(path.string(), "", "a readable file");
   std::ostringstream ss;

@@ -10,7 +10,17 @@
 
 namespace traverse {
 
-// Whole file as bytes. Throws Error(path, "", "a readable file") if missing.
+// Throws Error(path, field, ...) unless `path` is, after following symbolic
+// links, a regular file: a FIFO would block the reader, a device never ends,
+// a folder is not a file. "missing" and "not a regular file" read differently.
+void RequireRegularFile(const std::filesystem::path& path, const std::string& field = "");
+
+// The largest text file ReadFileBytes reads (1 GiB): every text input of
+// ours is far smaller, so a larger one is refused before it is read.
+inline constexpr uintmax_t kMaxTextFileBytes = uintmax_t{1} << 30;
+
+// Whole file as bytes. Throws Error(path, "", ...) if missing, not a regular
+// file (RequireRegularFile), larger than kMaxTextFileBytes or unreadable.
 std::string ReadFileBytes(const std::filesystem::path& path);
 
 std::string_view Trim(std::string_view s);

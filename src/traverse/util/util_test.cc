@@ -125,6 +125,11 @@ TEST(Progress, PlainLinesAtEveryTenPercent) {
   {
     Progress p("render", 20, Progress::Mode::kLines, out);
     for (int i = 0; i < 20; ++i) p.Advance();
+    p.Finish();
+  }
+  {  // Work that failed half-way: no "done" line.
+    Progress p("failed", 20, Progress::Mode::kLines, out);
+    for (int i = 0; i < 10; ++i) p.Advance();
   }
   std::rewind(out);
   char buf[4096];
@@ -133,8 +138,10 @@ TEST(Progress, PlainLinesAtEveryTenPercent) {
   const std::string text(buf, n);
   EXPECT_NE(text.find("render: 2/20 (10%)"), std::string::npos) << text;
   EXPECT_NE(text.find("render: 20/20 (100%) done"), std::string::npos) << text;
-  // The first step (5 %), each of 10 %..90 %, and the final line.
-  EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 11);
+  // The first step (5 %), each of 10 %..90 %, and the final line; then
+  // the failed run's 5 % .. 50 %, without a final line.
+  EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 11 + 6);
+  EXPECT_EQ(text.find("failed: 10/20 (50%) done"), std::string::npos) << text;
   EXPECT_NE(text.find("render: 1/20 (5%)"), std::string::npos) << text;
 }
 
