@@ -7,7 +7,7 @@
 // "==> NAME <==" line is dataset.json, and each such line starts the file
 // NAME, one of frames.csv, imu.csv, wheels.csv, gpr/traces.csv,
 // groundtruth.tum (other names are ignored). The files live in a folder of
-// this process's own under the temporary directory, rewritten for every
+// this process's own (under $TMPDIR, else /dev/shm), rewritten for every
 // input and removed at exit.
 //
 //   dataset_fuzzer -max_len=65536 corpus_work/ fuzz/corpus/dataset_fuzzer/
@@ -37,11 +37,19 @@ namespace fs = std::filesystem;
 constexpr const char* kFiles[] = {"dataset.json", "frames.csv", "imu.csv", "wheels.csv", "gpr/traces.csv",
                                   "groundtruth.tum"};
 
+// $TMPDIR if set, else /dev/shm (memory: the fuzzer writes files for every
+// input) if there is one, else the system's temporary folder.
+fs::path TempRoot() {
+  std::error_code ec;
+  if (std::getenv("TMPDIR") == nullptr && fs::is_directory("/dev/shm", ec)) return "/dev/shm";
+  return fs::temp_directory_path();
+}
+
 // This process's folder, made on first use and removed at exit (never
 // destroyed before the exit handler runs).
 const fs::path& Scratch() {
   static const fs::path* dir = [] {
-    std::string name = (fs::temp_directory_path() / "traverse_dataset_fuzzer.XXXXXX").string();
+    std::string name = (TempRoot() / "traverse_dataset_fuzzer.XXXXXX").string();
     if (mkdtemp(name.data()) == nullptr) {
       std::perror("mkdtemp");
       std::abort();

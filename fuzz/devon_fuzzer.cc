@@ -9,7 +9,7 @@
 // matches/NAME, NAME of at most 40 letters, digits, '.', '_' and '-'; at most
 // 16 files; other names are ignored; text before the first line is ignored),
 // and the folder is read with ReadDevonSequence. The files live in a folder
-// of this process's own under the temporary directory, rewritten for every
+// of this process's own (under $TMPDIR, else /dev/shm), rewritten for every
 // input and removed at exit.
 //
 //   devon_fuzzer -max_len=8192 corpus_work/ fuzz/corpus/devon_fuzzer/
@@ -38,11 +38,19 @@ namespace fs = std::filesystem;
 
 constexpr size_t kMaxFiles = 16;
 
+// $TMPDIR if set, else /dev/shm (memory: the fuzzer writes files for every
+// input) if there is one, else the system's temporary folder.
+fs::path TempRoot() {
+  std::error_code ec;
+  if (std::getenv("TMPDIR") == nullptr && fs::is_directory("/dev/shm", ec)) return "/dev/shm";
+  return fs::temp_directory_path();
+}
+
 // This process's folder, made on first use and removed at exit (never
 // destroyed before the exit handler runs).
 const fs::path& Scratch() {
   static const fs::path* dir = [] {
-    std::string name = (fs::temp_directory_path() / "traverse_devon_fuzzer.XXXXXX").string();
+    std::string name = (TempRoot() / "traverse_devon_fuzzer.XXXXXX").string();
     if (mkdtemp(name.data()) == nullptr) {
       std::perror("mkdtemp");
       std::abort();
@@ -143,8 +151,11 @@ void ReadOneFile(std::string_view text) {
 
 void ReadFolder(const std::vector<Section>& sections) {
   const fs::path dir = Scratch() / "sequence";
+  // The previous input's files go; the folders stay (cheaper than rebuilding them).
+  static std::vector<fs::path> written;
   std::error_code ec;
-  fs::remove_all(dir, ec);
+  for (const fs::path& f : written) fs::remove(f, ec);
+  written.clear();
   fs::create_directories(dir / "images");
   fs::create_directories(dir / "matches");
   size_t files = 0;
@@ -161,6 +172,7 @@ void ReadFolder(const std::vector<Section>& sections) {
       continue;
     }
     WriteFile(path, sections[i].body);
+    written.push_back(path);
     ++files;
   }
 

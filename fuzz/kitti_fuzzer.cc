@@ -10,8 +10,8 @@
 // rather than image_0/ if b & 16, one right frame missing if b & 32, no
 // frames at all if b & 64. The rest is calib.txt; lines "==> times.txt <=="
 // and "==> poses.txt <==" start those files (other names are ignored). The
-// files live in a folder of this process's own under the temporary
-// directory, rewritten for every input and removed at exit.
+// files live in a folder of this process's own (under $TMPDIR, else
+// /dev/shm), rewritten for every input and removed at exit.
 //
 //   kitti_fuzzer -max_len=8192 corpus_work/ fuzz/corpus/kitti_fuzzer/
 #include <unistd.h>
@@ -42,11 +42,19 @@ namespace fs = std::filesystem;
 
 constexpr const char* kTextFiles[] = {"calib.txt", "times.txt", "poses.txt"};
 
+// $TMPDIR if set, else /dev/shm (memory: the fuzzer writes files for every
+// input) if there is one, else the system's temporary folder.
+fs::path TempRoot() {
+  std::error_code ec;
+  if (std::getenv("TMPDIR") == nullptr && fs::is_directory("/dev/shm", ec)) return "/dev/shm";
+  return fs::temp_directory_path();
+}
+
 // This process's folder, made on first use and removed at exit (never
 // destroyed before the exit handler runs).
 const fs::path& Scratch() {
   static const fs::path* dir = [] {
-    std::string name = (fs::temp_directory_path() / "traverse_kitti_fuzzer.XXXXXX").string();
+    std::string name = (TempRoot() / "traverse_kitti_fuzzer.XXXXXX").string();
     if (mkdtemp(name.data()) == nullptr) {
       std::perror("mkdtemp");
       std::abort();
