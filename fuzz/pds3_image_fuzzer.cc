@@ -45,19 +45,34 @@ fs::path TempRoot() {
   return fs::temp_directory_path();
 }
 
-// This process's folder, made on first use and removed at exit (never
-// destroyed before the exit handler runs).
+// This process's folder, <root>/traverse_pds3_image_fuzzer.<pid>, made on first
+// use and removed at exit (never destroyed before the exit handler runs). A
+// crash skips the exit handler, so first the folders of processes that no
+// longer run are removed.
 const fs::path& Scratch() {
   static const fs::path* dir = [] {
-    std::string name = (TempRoot() / "traverse_pds3_image_fuzzer.XXXXXX").string();
-    if (mkdtemp(name.data()) == nullptr) {
-      std::perror("mkdtemp");
+    const std::string prefix = "traverse_pds3_image_fuzzer.";
+    const fs::path root = TempRoot();
+    std::error_code ec;
+    std::vector<fs::path> stale;
+    for (fs::directory_iterator it(root, ec), end; !ec && it != end; it.increment(ec)) {
+      const std::string entry = it->path().filename().string();
+      const std::string pid = entry.substr(std::min(prefix.size(), entry.size()));
+      if (entry.rfind(prefix, 0) == 0 && !pid.empty() && pid.find_first_not_of("0123456789") == std::string::npos &&
+          !fs::exists("/proc/" + pid, ec)) {
+        stale.push_back(it->path());
+      }
+    }
+    for (const fs::path& s : stale) fs::remove_all(s, ec);
+    auto* path = new fs::path(root / (prefix + std::to_string(getpid())));
+    fs::remove_all(*path, ec);
+    if (!fs::create_directory(*path, ec)) {
+      std::fprintf(stderr, "cannot create %s: %s\n", path->c_str(), ec.message().c_str());
       std::abort();
     }
-    auto* path = new fs::path(name);
     std::atexit([] {
-      std::error_code ec;
-      fs::remove_all(Scratch(), ec);
+      std::error_code ignored;
+      fs::remove_all(Scratch(), ignored);
     });
     return path;
   }();
