@@ -44,6 +44,8 @@ constexpr double kMaxModelPixels = 1e6;
 constexpr double kMaxModelMetres = 1e7;
 constexpr double kMaxDistortionTerm = 1e3;
 constexpr double kMinOpticalAxisCosine = 0.5;
+constexpr double kMaxPerspectiveCornerDeg = 85.0;
+const double kMaxPerspectiveTangent = std::tan(89.5 * std::numbers::pi / 180.0);
 
 // Smallest t > 0 with D'(t) = 0 (infinity if none): the quadratic
 // 5 r2 s² + 3 r1 s + (1 + r0) = 0 in s = t², solved stably.
@@ -109,6 +111,10 @@ CahvorCamera::CahvorCamera(const CahvorParams& params, int width, int height, co
     : params_(params), width_(width), height_(height) {
   if (width <= 0) throw Error(source, "width", fmt::format("a positive image width in pixels, got {}", width));
   if (height <= 0) throw Error(source, "height", fmt::format("a positive image height in pixels, got {}", height));
+  if (static_cast<int64_t>(width) * height > kMaxPinholePixels) {  // as for its linearisation, a pinhole
+    throw Error(source, "width/height",
+                fmt::format("an image of at most {} megapixels, got {}x{}", kMaxPinholePixels / 1'000'000, width, height));
+  }
   const bool distorted = params.type != CahvorType::kCahv;
   const bool cahvore = params.type == CahvorType::kCahvore;
   const auto require_finite = [&source](const Vector3d& x, const char* field) {
@@ -167,6 +173,25 @@ CahvorCamera::CahvorCamera(const CahvorParams& params, int width, int height, co
                             handedness));
   }
 
+  // A perspective image ends well short of 90° from A and from O (the
+  // widest rover hazcams: ~65° at the corners); its projection and its
+  // distortion degenerate towards 90°.
+  const auto check_corners = [&](const Vector3d& axis, const char* name) {
+    for (const Vector2d corner : {Vector2d(-0.5, -0.5), Vector2d(width - 0.5, -0.5), Vector2d(-0.5, height - 0.5),
+                                  Vector2d(width - 0.5, height - 0.5)}) {
+      Vector3d ray = (v_ - corner.y() * a_).cross(h_ - corner.x() * a_).normalized();
+      if (ray.dot(a_) < 0.0) ray = -ray;
+      const double angle_deg = std::acos(std::clamp(ray.dot(axis), -1.0, 1.0)) * 180.0 / std::numbers::pi;
+      if (!(angle_deg <= kMaxPerspectiveCornerDeg)) {
+        throw Error(source, name,
+                    fmt::format("a field of view whose image corners are within {}° of {}, got {:.2f}° at pixel "
+                                "({}, {})",
+                                kMaxPerspectiveCornerDeg, name, angle_deg, corner.x(), corner.y()));
+      }
+    }
+  };
+  if (!cahvore) check_corners(a_, "A");
+
   o_ = a_;
   r_ = Vector3d::Zero();
   e_ = Vector3d::Zero();
@@ -183,6 +208,7 @@ CahvorCamera::CahvorCamera(const CahvorParams& params, int width, int height, co
                   fmt::format("an optical axis within 60° of A (O·A >= {}), got {}", kMinOpticalAxisCosine, o_.dot(a_)));
     }
     if (!(1.0 + r_.x() > 0.0)) throw Error(source, "R", fmt::format("r0 > -1, got r0 = {}", r_.x()));
+    if (!cahvore) check_corners(o_, "O");
     if (!(r_.cwiseAbs().maxCoeff() <= kMaxDistortionTerm)) {
       throw Error(source, "R", fmt::format("radial terms within ±{:g}, got ({}, {}, {})", kMaxDistortionTerm, r_.x(),
                                            r_.y(), r_.z()));
@@ -204,7 +230,9 @@ CahvorCamera::CahvorCamera(const CahvorParams& params, int width, int height, co
     e_ = params.e;
     linearity_ = params.linearity;
   }
-  max_tan_ = RadialFoldTangent(r_);
+  // No perspective ray reaches 90° from O; past 89.5° (far beyond the image
+  // corners, checked above) D(τ) only overflows.
+  max_tan_ = std::min(RadialFoldTangent(r_), kMaxPerspectiveTangent);
   // The linearity map χ(θ) increases up to Λθ = π/2 (tan: to infinity, sin:
   // to its maximum 1/|Λ|).
   max_theta_ = kMaxFieldAngle;

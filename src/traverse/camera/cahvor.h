@@ -106,12 +106,13 @@ struct CahvLinearization {
 // The constructor normalises A (scaling H and V by 1/|A|, which leaves the
 // CAHV projection unchanged) and O (a direction) so that the formulas above
 // are exact, and throws Error(source, field, ...) for: non-positive image
-// size, non-finite values, |A| or |O| not within 1e-3 of 1, H or V parallel to
+// size or one above 100 megapixels, non-finite values, |A| or |O| not within 1e-3 of 1, H or V parallel to
 // A, H' × V' not along +A (not a right-handed x-right / y-down image),
 // O·A < 0.5 (O more than 60° from A), or 1 + r0 <= 0; and for parameters
 // no camera has, whose arithmetic would overflow: focal lengths |A×H|, |A×V|
 // outside [1, 1e6] px, image centres A·H, A·V beyond ±1e6 px, |C| > 1e7 m,
-// R or E terms beyond ±1e3, |linearity| > 2.
+// R or E terms beyond ±1e3, |linearity| > 2, and for CAHV/CAHVOR image
+// corners more than 85° from A or O.
 class CahvorCamera {
  public:
   CahvorCamera(const CahvorParams& params, int width, int height, const std::string& source = "CAHVOR model");
