@@ -230,7 +230,8 @@ TEST_F(CliReliability, OutputsThatCannotBeWrittenAreOneLine) {
   ExpectOneLine(RunCli({"odometry", Sim().string(), "--out", "/proc/self/ws"}),
                 "/proc/self/ws: --out: expected a folder that can be created (", "odometry /proc");
   ExpectOneLine(RunCli({"odometry", Sim().string(), "--out", "/proc/self"}),
-                "/proc/self: --out: expected a folder new files can be written into (", "odometry into /proc/self");
+                "/proc/self: --out: expected a new or empty folder, or a workspace of earlier runs",
+                "odometry into /proc/self");
   ExpectOneLine(RunCli({"simulate", "--scenario", "tiny", "--frames", "2", "--out", "/proc/self/ds"}),
                 "/proc/self/ds: --out: expected a folder in a place new folders can be made (", "simulate /proc");
   ExpectOneLine(RunCli({"eval", "--gt", (Sim() / "groundtruth.tum").string(), "--est",
@@ -316,18 +317,17 @@ TEST_F(CliReliability, AKilledReRunLeavesThePreviousProductWhole) {
   const auto ws_before = Snapshot(ws);
   const pid_t odo = Spawn({"odometry", Sim().string(), "--out", ws.string()});
   ASSERT_GT(odo, 0);
-  const fs::path ws_staging = ws / (".odometry.partial-" + std::to_string(odo));
+  const fs::path ws_staging = dir_->path() / (".ws-rerun.odometry.partial-" + std::to_string(odo));
   if (KillWhen(odo, [&] { return fs::exists(ws_staging); })) {
-    // The previous run's products as they were; the log tells of the killed
-    // run, whose staging folder is the only other trace.
+    // The previous run's products as they were; only the log tells of the
+    // killed run, whose staging folder beside the workspace is left.
     auto after = Snapshot(ws);
     EXPECT_EQ(after["run.log"].rfind(ws_before.at("run.log"), 0), 0u);
-    for (auto it = after.begin(); it != after.end();) {
-      it = it->first == "run.log" || it->first.rfind(".odometry.partial-", 0) == 0 ? after.erase(it) : std::next(it);
-    }
+    after.erase("run.log");
     auto expected = ws_before;
     expected.erase("run.log");
     EXPECT_EQ(after, expected) << "the killed re-run touched the previous workspace's products";
+    EXPECT_TRUE(fs::exists(ws_staging));
     fs::remove_all(ws_staging);
   }
   // A re-run that completes replaces the stage's products, removes those it
@@ -341,9 +341,20 @@ TEST_F(CliReliability, AKilledReRunLeavesThePreviousProductWhole) {
   EXPECT_EQ(ReadJson(ws / "odometry.json")["settings"]["dataset"], Sim().string());
   EXPECT_FALSE(fs::exists(ws / "trajectory.kitti")) << "a product of an earlier run beside this run's";
   EXPECT_EQ(ReadFileBytes(ws / "track.json"), "{}");
-  for (const auto& e : fs::directory_iterator(ws)) {
-    EXPECT_EQ(e.path().filename().string().find(".odometry.partial-"), std::string::npos) << e.path();
+  for (const auto& e : fs::directory_iterator(dir_->path())) {
+    EXPECT_EQ(e.path().filename().string().find(".ws-rerun.odometry.partial-"), std::string::npos) << e.path();
   }
+  // A folder of other things is not a workspace: refused, untouched.
+  fs::create_directories(Ws("notes"));
+  WriteText(Ws("notes") / "todo.txt", "x");
+  ExpectOneLine(RunCli({"odometry", Sim().string(), "--out", Ws("notes").string()}),
+                "notes: --out: expected a new or empty folder, or a workspace of earlier runs", "odometry into notes");
+  EXPECT_EQ(Snapshot(Ws("notes")).size(), 1u);
+  // Nor is a folder inside the dataset or around it.
+  ExpectOneLine(RunCli({"odometry", ds.string(), "--out", (ds / "left").string()}),
+                "--out: expected a folder apart from the inputs", "odometry into the dataset's image folder");
+  ExpectOneLine(RunCli({"odometry", ds.string(), "--out", (ds / "ws").string()}),
+                "--out: expected a folder apart from the inputs", "odometry into a new folder inside the dataset");
   // A completed re-simulation replaces the dataset whole, leaving nothing beside it.
   ASSERT_EQ(RunCli({"simulate", "--scenario", "tiny", "--frames", "3", "--out", ds.string(), "--quiet"}).exit_code, 0);
   EXPECT_EQ(ReadDataset(ds).frames.size(), 3u);

@@ -92,8 +92,9 @@ ProductFolder::ProductFolder(const fs::path& out, Kind kind, const std::vector<f
   const std::string pid = std::to_string(::getpid());
   for (const fs::path& input : inputs) {
     const fs::path in = Absolute(input);
-    if (in == out_ || (kind_.whole_folder() && IsWithin(in, out_))) {
-      throw Error(out.string(), "--out", "a folder apart from the inputs, but it is or holds " + input.string());
+    if (IsWithin(in, out_) || (fs::is_directory(in) && IsWithin(out_, in))) {
+      throw Error(out.string(), "--out",
+                  "a folder apart from the inputs, but it is, holds or lies inside " + input.string());
     }
   }
   std::error_code ec;
@@ -121,11 +122,21 @@ ProductFolder::ProductFolder(const fs::path& out, Kind kind, const std::vector<f
     }
     staging_ = parent / ("." + out_.filename().string() + ".partial-" + pid);
   } else {
+    // A workspace: new, empty, or one that Traverse commands have written
+    // (its run.log or a stage's manifest), never a folder of other things.
+    if (fs::exists(st) && !fs::is_empty(out_) && !fs::is_regular_file(out_ / "run.log", ec) &&
+        !fs::is_regular_file(out_ / kind_.manifest, ec)) {
+      throw Error(out.string(), "--out",
+                  "a new or empty folder, or a workspace of earlier runs (with their run.log); it holds other files "
+                  "(left untouched)");
+    }
     fs::create_directories(out_, ec);
     if (ec || !fs::is_directory(out_)) {
       throw Error(out.string(), "--out", "a folder that can be created (" + ec.message() + ")");
     }
-    staging_ = out_ / ("." + fs::path(kind_.manifest).stem().string() + ".partial-" + pid);
+    // Beside the workspace, so that a killed run leaves the workspace as it was.
+    staging_ = out_.parent_path() /
+               ("." + out_.filename().string() + "." + fs::path(kind_.manifest).stem().string() + ".partial-" + pid);
   }
   fs::remove_all(staging_, ec);  // a folder of a dead run that had this process id
   if (!fs::create_directory(staging_, ec) || ec) {

@@ -29,7 +29,8 @@ int RunCommand(CLI::App& cli, int argc, char** argv, const std::function<int()>&
 //   rename. `--out` must be absent, empty or this command's earlier product.
 // - A workspace stage (`odometry`, later `track`, `map`, ...): the folder is
 //   shared by the stages, each owning its files and its manifest
-//   ("<stage>.json"). The stage is staged in "WS/.STAGE.partial-PID"; to
+//   ("<stage>.json"); it must be new, empty or hold an earlier run's
+//   run.log. The stage is staged beside it in ".WS.STAGE.partial-PID"; to
 //   publish, the old manifest is removed first, the stage's files are
 //   renamed into WS (the previous run's files of this stage that this run
 //   did not write are removed), and the new manifest is renamed in last. A
@@ -47,9 +48,9 @@ class ProductFolder {
     std::function<bool(const std::filesystem::path& manifest)> is_previous_product;
     bool whole_folder() const { return stage_files.empty(); }
   };
-  // Checks `out` (exit 2 naming it: a file; a folder that is or, for a whole
-  // folder, holds one of `inputs`; for a whole folder also one holding other
-  // files, or the current folder), creates the staging folder and appends
+  // Checks `out` (exit 2 naming it: a file; a folder that is, holds or lies
+  // inside one of `inputs`; one holding other files than a product of this
+  // kind; for a whole folder the current folder), creates the staging folder and appends
   // this run's messages, starting with the command line, to run.log (for a
   // whole folder the previous product's run.log is carried over).
   ProductFolder(const std::filesystem::path& out, Kind kind, const std::vector<std::filesystem::path>& inputs,

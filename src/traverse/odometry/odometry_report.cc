@@ -29,7 +29,10 @@ nlohmann::json FrameJson(const FrameRecord& f) {
     j["fallback"] = FallbackName(f.fallback);
     j["reason"] = f.reason;
   } else if (!f.reason.empty()) {
-    j["reason"] = f.reason;  // the first frame, unusable as the reference
+    // The first frame, not usable as the reference: flagged, its pose the
+    // origin by definition (no fallback needed).
+    j["fallback"] = FallbackName(Fallback::kNone);
+    j["reason"] = f.reason;
   }
   j["pose"] = PoseToJson(f.world_from_rover);
   return j;
