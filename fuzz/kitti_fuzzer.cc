@@ -36,6 +36,7 @@
 #include "traverse/io/kitti.h"
 #include "traverse/util/check.h"
 #include "traverse/util/error.h"
+#include "fuzz_files.h"
 
 namespace {
 
@@ -43,84 +44,11 @@ namespace fs = std::filesystem;
 
 constexpr const char* kTextFiles[] = {"calib.txt", "times.txt", "poses.txt"};
 
-// $TMPDIR if set, else /dev/shm (memory: the fuzzer writes files for every
-// input) if there is one, else the system's temporary folder.
-fs::path TempRoot() {
-  std::error_code ec;
-  if (std::getenv("TMPDIR") == nullptr && fs::is_directory("/dev/shm", ec)) return "/dev/shm";
-  return fs::temp_directory_path();
-}
+using traverse::fuzz::Section;
+using traverse::fuzz::SplitSections;
+using traverse::fuzz::WriteFile;
 
-// This process's folder, <root>/traverse_kitti_fuzzer.<pid>, made on first
-// use and removed at exit (never destroyed before the exit handler runs). A
-// crash skips the exit handler, so first the folders of processes that no
-// longer run are removed.
-const fs::path& Scratch() {
-  static const fs::path* dir = [] {
-    const std::string prefix = "traverse_kitti_fuzzer.";
-    const fs::path root = TempRoot();
-    std::error_code ec;
-    std::vector<fs::path> stale;
-    for (fs::directory_iterator it(root, ec), end; !ec && it != end; it.increment(ec)) {
-      const std::string entry = it->path().filename().string();
-      const std::string pid = entry.substr(std::min(prefix.size(), entry.size()));
-      if (entry.rfind(prefix, 0) == 0 && !pid.empty() && pid.find_first_not_of("0123456789") == std::string::npos &&
-          !fs::exists("/proc/" + pid, ec)) {
-        stale.push_back(it->path());
-      }
-    }
-    for (const fs::path& s : stale) fs::remove_all(s, ec);
-    auto* path = new fs::path(root / (prefix + std::to_string(getpid())));
-    fs::remove_all(*path, ec);
-    if (!fs::create_directory(*path, ec)) {
-      std::fprintf(stderr, "cannot create %s: %s\n", path->c_str(), ec.message().c_str());
-      std::abort();
-    }
-    std::atexit([] {
-      std::error_code ignored;
-      fs::remove_all(Scratch(), ignored);
-    });
-    return path;
-  }();
-  return *dir;
-}
-
-struct Section {
-  std::string name;
-  std::string_view body;
-};
-
-// Splits `text` at lines "==> NAME <==" (as `head` prints several files);
-// the text before the first such line is the section `first`.
-std::vector<Section> SplitSections(std::string_view text, const std::string& first) {
-  std::vector<Section> out{{first, {}}};
-  size_t body_start = 0;
-  size_t pos = 0;
-  while (pos <= text.size()) {
-    size_t end = text.find('\n', pos);
-    if (end == std::string_view::npos) end = text.size();
-    std::string_view line = text.substr(pos, end - pos);
-    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
-    if (line.size() >= 8 && line.substr(0, 4) == "==> " && line.substr(line.size() - 4) == " <==") {
-      out.back().body = text.substr(body_start, pos - body_start);
-      out.push_back({std::string(line.substr(4, line.size() - 8)), {}});
-      body_start = end < text.size() ? end + 1 : text.size();
-    }
-    if (end == text.size()) break;
-    pos = end + 1;
-  }
-  out.back().body = text.substr(body_start);
-  return out;
-}
-
-void WriteFile(const fs::path& path, std::string_view bytes) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  if (!out) {
-    std::perror(path.c_str());
-    std::abort();
-  }
-}
+const fs::path& Scratch() { return traverse::fuzz::Scratch("kitti_fuzzer"); }
 
 // Rebuilds the image folders for layout byte `b` (only when it changed).
 void LayOutImages(const fs::path& dir, uint8_t b) {

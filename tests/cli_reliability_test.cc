@@ -61,11 +61,7 @@ class CliReliability : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new testing::TempDir();
-    sim_ = new fs::path(testing::SharedFixture("cli-sim-tiny", TRAVERSE_CLI, [](const fs::path& d) {
-      const auto r = RunCli({"simulate", "--scenario", "tiny", "--out", (d / "sim").string(), "--threads", "2",
-                             "--log-level", "warn"});
-      if (r.exit_code != 0) throw std::runtime_error("traverse simulate failed: " + r.err);
-    }) / "sim");
+    sim_ = new fs::path(testing::SharedTinySimulation());
   }
   static void TearDownTestSuite() {
     delete sim_;

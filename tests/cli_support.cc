@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
+#include <stdexcept>
 
 #include "test_support.h"
 
@@ -43,6 +44,15 @@ CliResult RunCli(const std::vector<std::string>& args) {
   r.out = Slurp(dir / "out");
   r.err = Slurp(dir / "err");
   return r;
+}
+
+std::filesystem::path SharedTinySimulation() {
+  return SharedFixture("cli-sim-tiny", TRAVERSE_CLI, [](const std::filesystem::path& d) {
+           const auto r = RunCli({"simulate", "--scenario", "tiny", "--out", (d / "sim").string(), "--threads", "2",
+                                  "--log-level", "warn"});
+           if (r.exit_code != 0) throw std::runtime_error("traverse simulate failed: " + r.err);
+         }) /
+         "sim";
 }
 
 int CountLines(const std::string& text) {

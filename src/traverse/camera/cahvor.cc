@@ -177,7 +177,7 @@ CahvorCamera::CahvorCamera(const CahvorParams& params, int width, int height, co
   // widest rover hazcams: ~65° at the corners); its projection and its
   // distortion degenerate towards 90°.
   const auto check_corners = [&](const Vector3d& axis, const char* name) {
-    for (const Vector2d corner : {Vector2d(-0.5, -0.5), Vector2d(width - 0.5, -0.5), Vector2d(-0.5, height - 0.5),
+    for (const Vector2d& corner : {Vector2d(-0.5, -0.5), Vector2d(width - 0.5, -0.5), Vector2d(-0.5, height - 0.5),
                                   Vector2d(width - 0.5, height - 0.5)}) {
       Vector3d ray = (v_ - corner.y() * a_).cross(h_ - corner.x() * a_).normalized();
       if (ray.dot(a_) < 0.0) ray = -ray;
