@@ -13,3 +13,4 @@ traverse_bench(bench_features DEPS traverse_features opencv_imgcodecs opencv_img
 traverse_bench(bench_motion DEPS traverse_odometry)
 traverse_bench(bench_render DEPS traverse_sim)
 traverse_bench(bench_vo DEPS traverse_odometry traverse_sim)
+traverse_bench(bench_io DEPS traverse_io opencv_imgcodecs opencv_imgproc)

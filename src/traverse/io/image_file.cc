@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <memory>
 #include <vector>
 
 #include <opencv2/imgcodecs.hpp>
@@ -38,10 +39,10 @@ struct PngMessages {
   char warning[200] = {0};
 };
 
+// The file, read by libpng in the pieces it asks for (no copy of the whole
+// file: each frame's image is decoded straight from the stream).
 struct PngSource {
-  const unsigned char* data;
-  size_t size;
-  size_t pos;
+  std::FILE* file;
 };
 
 void OnPngError(png_structp png, png_const_charp message) {
@@ -57,9 +58,7 @@ void OnPngWarning(png_structp png, png_const_charp message) {
 
 void ReadPngBytes(png_structp png, png_bytep out, png_size_t length) {
   auto* src = static_cast<PngSource*>(png_get_io_ptr(png));
-  if (length > src->size - src->pos) png_error(png, "file truncated (fewer bytes than the PNG needs)");
-  std::memcpy(out, src->data + src->pos, length);
-  src->pos += length;
+  if (std::fread(out, 1, length, src->file) != length) png_error(png, "file truncated (fewer bytes than the PNG needs)");
 }
 
 // The two phases that may longjmp live in functions with trivially
@@ -75,10 +74,14 @@ bool ReadPngHeader(png_structp png, png_infop info, PngLayout* layout) {
   const int color = png_get_color_type(png, info);
   // Palette and sub-byte grey to 8 bits, transparency dropped, 16-bit samples
   // in host order: the decoded image is what OpenCV's IMREAD_UNCHANGED gives.
-  png_set_expand(png);
-  if ((color & PNG_COLOR_MASK_ALPHA) != 0 || png_get_valid(png, info, PNG_INFO_tRNS) != 0) png_set_strip_alpha(png);
-  if (png_get_bit_depth(png, info) == 16) png_set_swap(png);
-  png_set_interlace_handling(png);
+  // (Each transform is asked for only where it applies: libpng takes its
+  // slower row-by-row path for any.)
+  const int bit_depth = png_get_bit_depth(png, info);
+  const bool transparency = png_get_valid(png, info, PNG_INFO_tRNS) != 0;
+  if (color == PNG_COLOR_TYPE_PALETTE || bit_depth < 8 || transparency) png_set_expand(png);
+  if ((color & PNG_COLOR_MASK_ALPHA) != 0 || transparency) png_set_strip_alpha(png);
+  if (bit_depth == 16) png_set_swap(png);
+  if (png_get_interlace_type(png, info) != PNG_INTERLACE_NONE) png_set_interlace_handling(png);
   png_read_update_info(png, info);
   layout->width = png_get_image_width(png, info);
   layout->height = png_get_image_height(png, info);
@@ -94,9 +97,10 @@ bool ReadPngRows(png_structp png, png_bytepp rows) {
   return true;
 }
 
-cv::Mat DecodePng(const std::string& bytes, const std::filesystem::path& path, std::string* why) {
+// Decodes the PNG `file` (positioned at its start).
+cv::Mat DecodePng(std::FILE* file, const std::filesystem::path& path, std::string* why) {
   PngMessages messages;
-  PngSource source{reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size(), 0};
+  PngSource source{file};
   png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, &messages, OnPngError, OnPngWarning);
   if (png == nullptr) {
     *why = "libpng could not start";
@@ -191,10 +195,17 @@ cv::Mat ReadGreyImageFile(const std::filesystem::path& path, std::string* why) {
   std::string reason;
   cv::Mat img;
   try {
-    const std::string bytes = ReadFileBytes(path);
-    if (IsPng(bytes)) {
-      img = DecodePng(bytes, path, &reason);
+    RequireRegularFile(path);
+    const std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"), &std::fclose);
+    if (file == nullptr) throw Error(path.string(), "", "a readable file");
+    std::string head(kPngSignature.size(), '\0');
+    head.resize(std::fread(head.data(), 1, head.size(), file.get()));
+    const bool png = IsPng(head);
+    if (png) {
+      std::rewind(file.get());
+      img = DecodePng(file.get(), path, &reason);
     } else {
+      const std::string bytes = ReadFileBytes(path);
       const cv::Mat buffer(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data()));
       img = bytes.empty() ? cv::Mat() : cv::imdecode(buffer, cv::IMREAD_UNCHANGED);
       if (img.empty()) reason = "not an image OpenCV can decode";

@@ -48,9 +48,17 @@ std::string ReadFileBytes(const std::filesystem::path& path) {
   }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(path.string(), "", "a readable file");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
+  // One read of the size the file has (it may still grow or shrink while
+  // read: whatever follows is appended, a short read is kept short).
+  std::string bytes(ec ? 0 : static_cast<size_t>(size), '\0');
+  in.read(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  bytes.resize(static_cast<size_t>(in.gcount()));
+  if (in) {
+    std::ostringstream rest;
+    rest << in.rdbuf();
+    bytes += rest.str();
+  }
+  return bytes;
 }
 
 std::string_view Trim(std::string_view s) {
