@@ -255,6 +255,14 @@ TEST_F(CliReliability, AnOutputThatIsAnInputIsRefusedAndTheInputKept) {
   EXPECT_EQ(Snapshot(ds), before);
 }
 
+// The folder in `dir` whose name starts with `prefix` ("" if none).
+fs::path FindFolder(const fs::path& dir, const std::string& prefix) {
+  for (const auto& e : fs::directory_iterator(dir)) {
+    if (e.path().filename().string().rfind(prefix, 0) == 0) return e.path();
+  }
+  return {};
+}
+
 // Spawns `traverse args...` with stdout/stderr to /dev/null; returns its pid.
 pid_t Spawn(const std::vector<std::string>& args) {
   std::vector<std::string> all = {TRAVERSE_CLI};
@@ -299,8 +307,12 @@ TEST_F(CliReliability, AKilledReRunLeavesThePreviousProductWhole) {
   const auto dataset_before = Snapshot(ds);
   const pid_t sim = Spawn({"simulate", "--scenario", "tiny", "--seed", "7", "--out", ds.string(), "--threads", "1"});
   ASSERT_GT(sim, 0);
-  const fs::path staging = dir_->path() / (".rerun.partial-" + std::to_string(sim));
-  if (KillWhen(sim, [&] { return fs::exists(staging / "left" / "000001.png"); })) {
+  const std::string staging_prefix = ".rerun.partial-" + std::to_string(sim) + "-";
+  fs::path staging;
+  if (KillWhen(sim, [&] {
+        staging = FindFolder(dir_->path(), staging_prefix);
+        return !staging.empty() && fs::exists(staging / "left" / "000001.png");
+      })) {
     EXPECT_EQ(Snapshot(ds), dataset_before) << "the killed re-simulation touched the previous dataset";
     EXPECT_TRUE(fs::exists(staging)) << "the staging folder shows the interrupted run";
     fs::remove_all(staging);
@@ -313,8 +325,12 @@ TEST_F(CliReliability, AKilledReRunLeavesThePreviousProductWhole) {
   const auto ws_before = Snapshot(ws);
   const pid_t odo = Spawn({"odometry", Sim().string(), "--out", ws.string()});
   ASSERT_GT(odo, 0);
-  const fs::path ws_staging = dir_->path() / (".ws-rerun.odometry.partial-" + std::to_string(odo));
-  if (KillWhen(odo, [&] { return fs::exists(ws_staging); })) {
+  const std::string ws_prefix = ".ws-rerun.odometry.partial-" + std::to_string(odo) + "-";
+  fs::path ws_staging;
+  if (KillWhen(odo, [&] {
+        ws_staging = FindFolder(dir_->path(), ws_prefix);
+        return !ws_staging.empty();
+      })) {
     // The previous run's products as they were; only the log tells of the
     // killed run, whose staging folder beside the workspace is left.
     auto after = Snapshot(ws);

@@ -25,12 +25,12 @@ int RunCommand(CLI::App& cli, int argc, char** argv, const std::function<int()>&
 // a run that fails or is killed leaves the previous product as it was.
 //
 // - A dataset (`simulate`, `demo`): the whole folder is the product. It is
-//   staged beside `--out` as ".NAME.partial-PID" and replaces it in one
+//   staged beside `--out` as ".NAME.partial-TAG" (TAG: process id and a random number) and replaces it in one
 //   rename. `--out` must be absent, empty or this command's earlier product.
 // - A workspace stage (`odometry`, later `track`, `map`, ...): the folder is
 //   shared by the stages, each owning its files and its manifest
 //   ("<stage>.json"); it must be new, empty or hold an earlier run's
-//   run.log. The stage is staged beside it in ".WS.STAGE.partial-PID"; to
+//   run.log. The stage is staged beside it in ".WS.STAGE.partial-TAG"; to
 //   publish, the old manifest is removed first, the stage's files are
 //   renamed into WS (the previous run's files of this stage that this run
 //   did not write are removed), and the new manifest is renamed in last. A

@@ -98,7 +98,7 @@ bool ReadPngRows(png_structp png, png_bytepp rows) {
 }
 
 // Decodes the PNG `file` (positioned at its start).
-cv::Mat DecodePng(std::FILE* file, const std::filesystem::path& path, std::string* why) {
+cv::Mat DecodePng(std::FILE* file, uintmax_t file_bytes, const std::filesystem::path& path, std::string* why) {
   PngMessages messages;
   PngSource source{file};
   png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, &messages, OnPngError, OnPngWarning);
@@ -116,7 +116,12 @@ cv::Mat DecodePng(std::FILE* file, const std::filesystem::path& path, std::strin
     if (ReadPngHeader(png, info, &layout)) {
       const uint64_t decoded_bytes = uint64_t{layout.width} * layout.height * static_cast<uint64_t>(layout.channels) *
                                      static_cast<uint64_t>(layout.bit_depth / 8);
-      if (decoded_bytes > kMaxDecodedImageBytes) {
+      // Deflate expands at most ~1032:1: a header asking for more than its
+      // file can hold is refused before the image is allocated.
+      if (decoded_bytes > 1100 * uint64_t{file_bytes} + (uint64_t{1} << 20)) {
+        std::snprintf(messages.error, sizeof(messages.error), "%ux%u pixels, more than a file of %llu bytes holds",
+                      layout.width, layout.height, static_cast<unsigned long long>(file_bytes));
+      } else if (decoded_bytes > kMaxDecodedImageBytes) {
         std::snprintf(messages.error, sizeof(messages.error), "%ux%u pixels, more than %llu MiB decoded", layout.width,
                       layout.height, static_cast<unsigned long long>(kMaxDecodedImageBytes >> 20));
       } else if ((layout.channels == 1 || layout.channels == 3) && (layout.bit_depth == 8 || layout.bit_depth == 16)) {
@@ -203,7 +208,9 @@ cv::Mat ReadGreyImageFile(const std::filesystem::path& path, std::string* why) {
     const bool png = IsPng(head);
     if (png) {
       std::rewind(file.get());
-      img = DecodePng(file.get(), path, &reason);
+      std::error_code size_ec;
+      const uintmax_t bytes = std::filesystem::file_size(path, size_ec);
+      img = DecodePng(file.get(), size_ec ? 0 : bytes, path, &reason);
     } else {
       const std::string bytes = ReadFileBytes(path);
       const cv::Mat buffer(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data()));
