@@ -39,20 +39,9 @@ namespace fs = std::filesystem;
 constexpr const char* kFiles[] = {"dataset.json", "frames.csv", "imu.csv", "wheels.csv", "gpr/traces.csv",
                                   "groundtruth.tum"};
 
-using traverse::fuzz::Section;
-using traverse::fuzz::SplitSections;
-using traverse::fuzz::WriteFile;
+using traverse::fuzz::Try;
 
 const fs::path& Scratch() { return traverse::fuzz::Scratch("dataset_fuzzer"); }
-
-template <typename Fn>
-void Try(Fn fn) {
-  try {
-    fn();
-  } catch (const traverse::Error&) {
-    // The expected failure for inconsistent input.
-  }
-}
 
 bool Finite(const traverse::Rigid3d& pose) {
   return pose.translation.allFinite() && pose.rotation.coeffs().allFinite();
@@ -103,16 +92,10 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const fs::path& dir = Scratch();
-  std::error_code ec;
-  for (const char* name : kFiles) fs::remove(dir / name, ec);
   fs::create_directories(dir / "gpr");
 
   const std::string_view text(reinterpret_cast<const char*>(data), size);
-  for (const Section& s : SplitSections(text, "dataset.json")) {
-    for (const char* name : kFiles) {
-      if (s.name == name) WriteFile(dir / name, s.body);
-    }
-  }
+  traverse::fuzz::WriteNamedSections(dir, text, "dataset.json", kFiles);
 
   traverse::Dataset ds;
   try {

@@ -43,18 +43,10 @@ constexpr size_t kMaxFiles = 16;
 using traverse::fuzz::SafeName;
 using traverse::fuzz::Section;
 using traverse::fuzz::SplitSections;
+using traverse::fuzz::Try;
 using traverse::fuzz::WriteFile;
 
 const fs::path& Scratch() { return traverse::fuzz::Scratch("devon_fuzzer"); }
-
-template <typename Fn>
-void Try(Fn fn) {
-  try {
-    fn();
-  } catch (const traverse::Error&) {
-    // The expected failure for malformed input.
-  }
-}
 
 void CheckCalibration(const traverse::DevonCalibration& c) {
   TRV_CHECK(std::isfinite(c.baseline_m) && c.baseline_m > 0.0);

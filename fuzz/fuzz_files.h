@@ -14,6 +14,8 @@
 #include <string_view>
 #include <vector>
 
+#include "traverse/util/error.h"
+
 namespace traverse::fuzz {
 
 namespace fs = std::filesystem;
@@ -113,6 +115,31 @@ inline bool SafeName(std::string_view name) {
     if (!ok) return false;
   }
   return true;
+}
+
+// Runs `fn`, for which traverse::Error is the expected failure of bad input
+// (anything else escapes to the fuzzer and is a finding).
+template <typename Fn>
+void Try(Fn fn) {
+  try {
+    fn();
+  } catch (const traverse::Error&) {
+  }
+}
+
+// Removes the files `names` from `dir`, then writes each section of `text`
+// (SplitSections, the text before the first "==> NAME <==" line being
+// `first`) whose name is one of them.
+template <size_t N>
+void WriteNamedSections(const fs::path& dir, std::string_view text, const std::string& first,
+                        const char* const (&names)[N]) {
+  std::error_code ec;
+  for (const char* name : names) fs::remove(dir / name, ec);
+  for (const Section& s : SplitSections(text, first)) {
+    for (const char* name : names) {
+      if (s.name == name) WriteFile(dir / name, s.body);
+    }
+  }
 }
 
 }  // namespace traverse::fuzz

@@ -44,8 +44,6 @@ namespace fs = std::filesystem;
 
 constexpr const char* kTextFiles[] = {"calib.txt", "times.txt", "poses.txt"};
 
-using traverse::fuzz::Section;
-using traverse::fuzz::SplitSections;
 using traverse::fuzz::WriteFile;
 
 const fs::path& Scratch() { return traverse::fuzz::Scratch("kitti_fuzzer"); }
@@ -83,15 +81,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size == 0) return 0;
   const fs::path& dir = Scratch();
   LayOutImages(dir, data[0]);
-  std::error_code ec;
-  for (const char* name : kTextFiles) fs::remove(dir / name, ec);
 
   const std::string_view text(reinterpret_cast<const char*>(data) + 1, size - 1);
-  for (const Section& s : SplitSections(text, "calib.txt")) {
-    for (const char* name : kTextFiles) {
-      if (s.name == name) WriteFile(dir / name, s.body);
-    }
-  }
+  traverse::fuzz::WriteNamedSections(dir, text, "calib.txt", kTextFiles);
 
   traverse::Dataset ds;
   try {

@@ -334,6 +334,36 @@ class Harness:
             timed_out = True
         return Run(p.returncode, out, err, time.monotonic() - t0, timed_out)
 
+    def spawn_and_kill(self, argv, parent, product, strategy, settle, exclude=None):
+        """Runs argv and SIGKILLs it at `strategy`: "publish" (the moment `product`
+        itself changes), "staging"/"first-change" (`settle` s after anything appears
+        in `parent` or changes in `product`), or a number of seconds. Returns
+        (finished before the kill, seconds run)."""
+        state = (lambda: quick_state(product)) if exclude is None else (lambda: quick_state(product, exclude=exclude))
+        base = (sorted(os.listdir(parent)), state())
+        p = self.spawn(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        t0 = time.monotonic()
+        changed = None
+        while p.poll() is None:
+            el = time.monotonic() - t0
+            if strategy == "publish" and state() != base[1]:
+                break
+            if strategy in ("staging", "first-change") and changed is None and \
+                    (sorted(os.listdir(parent)), state()) != base:
+                changed = el
+            if changed is not None and el >= changed + settle:
+                break
+            if isinstance(strategy, float) and el >= strategy:
+                break
+            if el > 120:
+                break
+            time.sleep(0.01)
+        finished = p.poll() is not None
+        if not finished:
+            self.killpg(p)
+            p.wait()
+        return finished, time.monotonic() - t0, p.returncode
+
     @staticmethod
     def killpg(p):
         try:
@@ -1394,33 +1424,11 @@ class Harness:
             self.fixture("sim_seed2")
             argv = ["simulate", "--scenario", "tiny", "--seed", "2", "--out", D, "--threads", "2",
                     *self.quiet_flags("simulate")]
-            base = (sorted(os.listdir(d)), quick_state(D))
-            p = self.spawn(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            t0 = time.monotonic()
-            note = ""
-            changed = None
-            while p.poll() is None:
-                el = time.monotonic() - t0
-                # "publish": the moment D itself changes (the final renames);
-                # "staging": 0.3 s after anything appears beside D or in it
-                if strategy == "publish" and quick_state(D) != base[1]:
-                    break
-                if strategy == "staging" and changed is None and (sorted(os.listdir(d)), quick_state(D)) != base:
-                    changed = el
-                if changed is not None and el >= changed + 0.3:
-                    break
-                if isinstance(strategy, float) and el >= strategy:
-                    break
-                if el > 120:
-                    break
-                time.sleep(0.01)
-            finished = p.poll() is not None
-            if not finished:
-                self.killpg(p)
-                p.wait()
-                note = f" (killed at {time.monotonic() - t0:.2f} s)"
-            else:
-                note = f" (finished in {time.monotonic() - t0:.2f} s, exit {p.returncode}, before the kill)"
+            # "publish": the moment D itself changes (the final renames);
+            # "staging": 0.3 s after anything appears beside D or in it
+            finished, secs, rc = self.spawn_and_kill(argv, d, D, strategy, 0.3)
+            note = (f" (finished in {secs:.2f} s, exit {rc}, before the kill)" if finished else
+                    f" (killed at {secs:.2f} s)")
             what = ("re-simulate --seed 2 into a complete product" if seed_old else
                     "first simulate into an empty folder")
             judge_dataset(d, D, old, g, f"{what}, kill at {strategy}", argv, note)
@@ -1477,29 +1485,10 @@ class Harness:
             ws = old_workspace(d, kitti_full, ["--max-frames", "8"])
             old = tree_digest(ws)
             argv = ["odometry", kitti_full, "--out", ws, "--quiet", "--log-level", "error"]
-            base = (sorted(os.listdir(d)), quick_state(ws, exclude=()))
-            p = self.spawn(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            t0 = time.monotonic()
-            changed = None
-            while p.poll() is None:
-                el = time.monotonic() - t0
-                # "first-change": 0.2 s after anything appears beside WS or changes inside it
-                if strategy == "first-change" and changed is None and \
-                        (sorted(os.listdir(d)), quick_state(ws, exclude=())) != base:
-                    changed = el
-                if changed is not None and el >= changed + 0.2:
-                    break
-                if isinstance(strategy, float) and el >= strategy:
-                    break
-                if el > 120:
-                    break
-                time.sleep(0.01)
-            if p.poll() is None:
-                self.killpg(p)
-                p.wait()
-                note = f" (killed at {time.monotonic() - t0:.2f} s)"
-            else:
-                note = f" (finished in {time.monotonic() - t0:.2f} s before the kill: not exercised)"
+            # "first-change": 0.2 s after anything appears beside WS or changes inside it
+            finished, secs, _ = self.spawn_and_kill(argv, d, ws, strategy, 0.2, exclude=())
+            note = (f" (finished in {secs:.2f} s before the kill: not exercised)" if finished else
+                    f" (killed at {secs:.2f} s)")
             judge_ws(ws, old, argv + ["(SIGKILL)"], f"KITTI re-run killed at {strategy}", note, new_frames=51,
                      then=lambda: self.run(["odometry", kitti_full, "--out", ws, "--max-frames", "4",
                                             *self.quiet_flags("odometry")]))
@@ -1548,27 +1537,8 @@ class Harness:
             old = tree_digest(ws)
             argv = demo_argv[:]
             argv[argv.index("3")] = "6"
-            base = (sorted(os.listdir(d)), quick_state(ws, exclude=()))
-            p = self.spawn(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            t0 = time.monotonic()
-            changed = None
-            while p.poll() is None:
-                el = time.monotonic() - t0
-                if strategy == "staging" and changed is None and \
-                        (sorted(os.listdir(d)), quick_state(ws, exclude=())) != base:
-                    changed = el
-                if changed is not None and el >= changed + 0.3:
-                    break
-                if isinstance(strategy, float) and el >= strategy:
-                    break
-                if el > 120:
-                    break
-                time.sleep(0.01)
-            finished = p.poll() is not None
-            if not finished:
-                self.killpg(p)
-                p.wait()
-            note = f" (finished, exit {p.returncode})" if finished else f" (killed at {time.monotonic() - t0:.2f} s)"
+            finished, secs, rc = self.spawn_and_kill(argv, d, ws, strategy, 0.3, exclude=())
+            note = f" (finished, exit {rc})" if finished else f" (killed at {secs:.2f} s)"
             now = tree_digest(ws)
             why = []
             if now != old:

@@ -48,33 +48,10 @@ nlohmann::json Comparable(nlohmann::json j) {
 
 // One simulated `tiny` traverse (3 m, 13 stereo pairs at 320x240, wheels,
 // IMU, ground truth) shared by the tests of this file.
-class CliOdometry : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    dir_ = new testing::TempDir();
-    // Simulated once per build of the CLI, shared by this suite's processes.
-    sim_ = new fs::path(testing::SharedTinySimulation());
-  }
-  static void TearDownTestSuite() {
-    delete sim_;
-    delete dir_;
-  }
-  static fs::path Sim() { return *sim_; }
-  // A copy of the simulated dataset to damage.
-  static fs::path Copy(const std::string& name) {
-    const fs::path to = dir_->path() / name;
-    fs::remove_all(to);
-    fs::copy(Sim(), to, fs::copy_options::recursive);
-    return to;
-  }
-  static testing::TempDir* dir_;
-  static fs::path* sim_;
-};
-testing::TempDir* CliOdometry::dir_ = nullptr;
-fs::path* CliOdometry::sim_ = nullptr;
+using CliOdometry = testing::TinySimulationSuite;
 
 TEST_F(CliOdometry, StereoVoFollowsTheGroundTruth) {
-  const fs::path ws = dir_->path() / "ws-stereo";
+  const fs::path ws = Scratch() / "ws-stereo";
   const auto r = RunCli({"odometry", Sim().string(), "--method", "stereo", "--out", ws.string(), "--quiet",
                          "--kitti-poses"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -107,7 +84,7 @@ TEST_F(CliOdometry, StereoVoFollowsTheGroundTruth) {
 // RunOdometry returns, with every key docs/odometry.md lists, and the
 // records agree with the trajectory and the summary.
 TEST_F(CliOdometry, OdometryJsonIsTheTypedReport) {
-  const fs::path ws = dir_->path() / "ws-report";
+  const fs::path ws = Scratch() / "ws-report";
   const auto r = RunCli({"odometry", Sim().string(), "--out", ws.string(), "--quiet"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json file = ReadJson(ws / "odometry.json");
@@ -154,7 +131,7 @@ TEST_F(CliOdometry, OdometryJsonIsTheTypedReport) {
 }
 
 TEST_F(CliOdometry, DeadReckoningFromWheelsAndGyro) {
-  const fs::path ws = dir_->path() / "ws-dr";
+  const fs::path ws = Scratch() / "ws-dr";
   const auto r = RunCli({"odometry", Sim().string(), "--method", "deadreckoning", "--out", ws.string(), "--quiet"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json s = ReadJson(ws / "odometry.json")["summary"];
@@ -174,7 +151,7 @@ TEST_F(CliOdometry, CorruptBlackAndDuplicatedFramesAreFlaggedFallbacks) {
   ASSERT_TRUE(cv::imwrite(ds.ImagePath(ds.frames[7].left).string(), cv::Mat::zeros(like.size(), like.type())));
   fs::copy_file(ds.ImagePath(ds.frames[9].left), ds.ImagePath(ds.frames[10].left), fs::copy_options::overwrite_existing);
   fs::copy_file(ds.ImagePath(ds.frames[9].right), ds.ImagePath(ds.frames[10].right), fs::copy_options::overwrite_existing);
-  const fs::path ws = dir_->path() / "ws-damaged";
+  const fs::path ws = Scratch() / "ws-damaged";
   const auto r = RunCli({"odometry", ds_dir.string(), "--out", ws.string(), "--quiet"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json j = ReadJson(ws / "odometry.json");
@@ -200,7 +177,7 @@ TEST_F(CliOdometry, BadInputIsOneLineAndExitTwo) {
     const fs::path d = Copy("no-right");
     const Dataset ds = ReadDataset(d);
     fs::remove(ds.ImagePath(ds.frames[3].right));
-    const auto r = RunCli({"odometry", d.string(), "--out", (dir_->path() / "ws-bad1").string(), "--quiet"});
+    const auto r = RunCli({"odometry", d.string(), "--out", (Scratch() / "ws-bad1").string(), "--quiet"});
     EXPECT_EQ(r.exit_code, 2);
     EXPECT_EQ(testing::CountLines(r.err), 1) << r.err;
     EXPECT_NE(r.err.find(ds.frames[3].right), std::string::npos) << r.err;
@@ -214,18 +191,18 @@ TEST_F(CliOdometry, BadInputIsOneLineAndExitTwo) {
     ASSERT_TRUE(left && right);
     (*right)["rover_from_camera"] = (*left)["rover_from_camera"];
     WriteText(d / "dataset.json", m.dump(2));
-    const auto r = RunCli({"odometry", d.string(), "--out", (dir_->path() / "ws-bad2").string(), "--quiet"});
+    const auto r = RunCli({"odometry", d.string(), "--out", (Scratch() / "ws-bad2").string(), "--quiet"});
     EXPECT_EQ(r.exit_code, 2);
     EXPECT_EQ(testing::CountLines(r.err), 1) << r.err;
     EXPECT_NE(r.err.find("baseline"), std::string::npos) << r.err;
   }
   {  // Unknown method and detector.
-    const auto r = RunCli({"odometry", Sim().string(), "--method", "lidar", "--out", (dir_->path() / "ws-bad3").string()});
+    const auto r = RunCli({"odometry", Sim().string(), "--method", "lidar", "--out", (Scratch() / "ws-bad3").string()});
     EXPECT_EQ(r.exit_code, 2);
     EXPECT_EQ(testing::CountLines(r.err), 1) << r.err;
     EXPECT_NE(r.err.find("--method: expected one of stereo, mono, deadreckoning, got 'lidar'"), std::string::npos)
         << r.err;
-    const auto f = RunCli({"odometry", Sim().string(), "--features", "akaze", "--out", (dir_->path() / "ws-bad4").string()});
+    const auto f = RunCli({"odometry", Sim().string(), "--features", "akaze", "--out", (Scratch() / "ws-bad4").string()});
     EXPECT_EQ(f.exit_code, 2);
     EXPECT_EQ(testing::CountLines(f.err), 1) << f.err;
     EXPECT_NE(f.err.find("--features: expected one of usurf, surf, sift, orb, got 'akaze'"), std::string::npos)
@@ -259,7 +236,7 @@ TEST_F(CliOdometry, OutOfRangeOptionsNameTheirFlag) {
   };
   int k = 0;
   for (const Case& c : cases) {
-    const fs::path ws = dir_->path() / ("ws-range" + std::to_string(k++));
+    const fs::path ws = Scratch() / ("ws-range" + std::to_string(k++));
     std::vector<std::string> args = {"odometry", Sim().string(), "--out", ws.string(), "--quiet"};
     args.insert(args.end(), c.flags.begin(), c.flags.end());
     const auto r = RunCli(args);

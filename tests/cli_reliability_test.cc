@@ -57,34 +57,15 @@ void ExpectOneLine(const testing::CliResult& r, const std::string& mention, cons
 
 // The simulated `tiny` traverse (13 stereo pairs at 320x240 with wheels, IMU
 // and ground truth), shared by this suite's processes; tests damage copies.
-class CliReliability : public ::testing::Test {
+class CliReliability : public testing::TinySimulationSuite {
  protected:
-  static void SetUpTestSuite() {
-    dir_ = new testing::TempDir();
-    sim_ = new fs::path(testing::SharedTinySimulation());
-  }
-  static void TearDownTestSuite() {
-    delete sim_;
-    delete dir_;
-  }
-  static fs::path Sim() { return *sim_; }
-  static fs::path Copy(const std::string& name) {
-    const fs::path to = dir_->path() / name;
-    fs::remove_all(to);
-    fs::copy(Sim(), to, fs::copy_options::recursive);
-    return to;
-  }
-  static fs::path Ws(const std::string& name) { return dir_->path() / name; }
+  static fs::path Ws(const std::string& name) { return Scratch() / name; }
   static void EditManifest(const fs::path& ds, const std::function<void(nlohmann::json&)>& edit) {
     nlohmann::json m = ReadJson(ds / "dataset.json");
     edit(m);
     WriteText(ds / "dataset.json", m.dump(2));
   }
-  static testing::TempDir* dir_;
-  static fs::path* sim_;
 };
-testing::TempDir* CliReliability::dir_ = nullptr;
-fs::path* CliReliability::sim_ = nullptr;
 
 // Class 1: numbers a double cannot hold, and integers beyond 64 bits, in
 // each JSON input: the reader's file/field line, not an internal error.
@@ -116,7 +97,7 @@ TEST_F(CliReliability, JsonNumbersBeyondTheirRangeAreOneLine) {
   }
   // The Devon Island calibration is JSON too.
   if (fs::exists(testing::DataDir() / "devon_island")) {
-    const fs::path devon = dir_->path() / "devon-numbers";
+    const fs::path devon = Scratch() / "devon-numbers";
     fs::copy(testing::DataDir() / "devon_island", devon, fs::copy_options::recursive);
     nlohmann::json c = ReadJson(devon / "calibration.json");
     std::string text = c.dump(2);
@@ -301,7 +282,7 @@ bool KillWhen(pid_t pid, const std::function<bool()>& ready) {
 // Class 7: a re-run killed mid-way leaves the previous product complete and
 // untouched (the new one is staged beside it), never a mix of two runs.
 TEST_F(CliReliability, AKilledReRunLeavesThePreviousProductWhole) {
-  const fs::path ds = dir_->path() / "rerun";
+  const fs::path ds = Scratch() / "rerun";
   fs::remove_all(ds);
   ASSERT_EQ(RunCli({"simulate", "--scenario", "tiny", "--frames", "6", "--out", ds.string(), "--quiet"}).exit_code, 0);
   const auto dataset_before = Snapshot(ds);
@@ -310,7 +291,7 @@ TEST_F(CliReliability, AKilledReRunLeavesThePreviousProductWhole) {
   const std::string staging_prefix = ".rerun.partial-" + std::to_string(sim) + "-";
   fs::path staging;
   if (KillWhen(sim, [&] {
-        staging = FindFolder(dir_->path(), staging_prefix);
+        staging = FindFolder(Scratch(), staging_prefix);
         return !staging.empty() && fs::exists(staging / "left" / "000001.png");
       })) {
     EXPECT_EQ(Snapshot(ds), dataset_before) << "the killed re-simulation touched the previous dataset";
@@ -328,7 +309,7 @@ TEST_F(CliReliability, AKilledReRunLeavesThePreviousProductWhole) {
   const std::string ws_prefix = ".ws-rerun.odometry.partial-" + std::to_string(odo) + "-";
   fs::path ws_staging;
   if (KillWhen(odo, [&] {
-        ws_staging = FindFolder(dir_->path(), ws_prefix);
+        ws_staging = FindFolder(Scratch(), ws_prefix);
         return !ws_staging.empty();
       })) {
     // The previous run's products as they were; only the log tells of the
@@ -353,7 +334,7 @@ TEST_F(CliReliability, AKilledReRunLeavesThePreviousProductWhole) {
   EXPECT_EQ(ReadJson(ws / "odometry.json")["settings"]["dataset"], Sim().string());
   EXPECT_FALSE(fs::exists(ws / "trajectory.kitti")) << "a product of an earlier run beside this run's";
   EXPECT_EQ(ReadFileBytes(ws / "track.json"), "{}");
-  for (const auto& e : fs::directory_iterator(dir_->path())) {
+  for (const auto& e : fs::directory_iterator(Scratch())) {
     EXPECT_EQ(e.path().filename().string().find(".ws-rerun.odometry.partial-"), std::string::npos) << e.path();
   }
   // A folder of other things is not a workspace: refused, untouched.
@@ -371,7 +352,7 @@ TEST_F(CliReliability, AKilledReRunLeavesThePreviousProductWhole) {
   ASSERT_EQ(RunCli({"simulate", "--scenario", "tiny", "--frames", "3", "--out", ds.string(), "--quiet"}).exit_code, 0);
   EXPECT_EQ(ReadDataset(ds).frames.size(), 3u);
   EXPECT_FALSE(fs::exists(ds / "left" / "000005.png")) << "a frame of the previous simulation";
-  for (const auto& e : fs::directory_iterator(dir_->path())) {
+  for (const auto& e : fs::directory_iterator(Scratch())) {
     EXPECT_EQ(e.path().filename().string().find(".rerun.p"), std::string::npos) << e.path();
   }
 }

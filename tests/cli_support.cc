@@ -55,6 +55,30 @@ std::filesystem::path SharedTinySimulation() {
          "sim";
 }
 
+TempDir* TinySimulationSuite::dir_ = nullptr;
+std::filesystem::path* TinySimulationSuite::sim_ = nullptr;
+
+void TinySimulationSuite::SetUpTestSuite() {
+  dir_ = new TempDir();
+  sim_ = new std::filesystem::path(SharedTinySimulation());
+}
+
+void TinySimulationSuite::TearDownTestSuite() {
+  delete sim_;
+  delete dir_;
+  sim_ = nullptr;
+  dir_ = nullptr;
+}
+
+const std::filesystem::path& TinySimulationSuite::Scratch() { return dir_->path(); }
+
+std::filesystem::path TinySimulationSuite::Copy(const std::string& name) {
+  const std::filesystem::path to = Scratch() / name;
+  std::filesystem::remove_all(to);
+  std::filesystem::copy(Sim(), to, std::filesystem::copy_options::recursive);
+  return to;
+}
+
 int CountLines(const std::string& text) {
   int n = 0;
   std::istringstream in(text);

@@ -26,8 +26,6 @@ bool AlreadyRectified(const PinholeCamera& l, const PinholeCamera& r, const Rigi
 
 }  // namespace
 
-cv::Mat ReadGreyImage(const std::filesystem::path& path, std::string* why) { return ReadGreyImageFile(path, why); }
-
 void CheckImageFiles(const Dataset& ds, int frames, const std::vector<const DatasetCamera*>& cameras) {
   const std::string frames_csv = (ds.root / "frames.csv").string();
   for (size_t c = 0; c < cameras.size(); ++c) {
@@ -101,8 +99,8 @@ Rigid3d StereoImageSource::left_from_rect() const {
 StereoImages StereoImageSource::Decode(const Frame& frame) const {
   StereoImages out;
   std::string why_left, why_right;
-  out.left = ReadGreyImage(dataset_->ImagePath(frame.left), &why_left);
-  out.right = ReadGreyImage(dataset_->ImagePath(frame.right), &why_right);
+  out.left = ReadGreyImageFile(dataset_->ImagePath(frame.left), &why_left);
+  out.right = ReadGreyImageFile(dataset_->ImagePath(frame.right), &why_right);
   if (out.left.empty()) {
     out.problem = "unreadable left image " + frame.left + " (" + why_left + ")";
   } else if (out.right.empty()) {
@@ -136,7 +134,7 @@ MonoImageSource::MonoImageSource(const PinholeCamera& raw)
 
 cv::Mat MonoImageSource::Read(const std::filesystem::path& path, std::string* problem) const {
   std::string why;
-  cv::Mat img = ReadGreyImage(path, &why);
+  cv::Mat img = ReadGreyImageFile(path, &why);
   std::string trouble = img.empty() ? "unreadable image " + path.filename().string() + " (" + why + ")"
                                     : SizeMismatch(img, ideal_, "an");
   if (!trouble.empty()) {

@@ -1,7 +1,8 @@
 // The images of a dataset as the VO estimators need them: decoded to 8-bit
-// grey, and rectified (stereo) or undistorted (mono) with OpenCV. These are
-// the runner's jobs (vo_runner.h), kept apart from the estimators
-// (stereo_vo.h, mono_vo.h), which see only ideal images and geometry.
+// grey (ReadGreyImageFile, io/image_file.h), and rectified (stereo) or
+// undistorted (mono) with OpenCV. These are the runner's jobs (vo_runner.h),
+// kept apart from the estimators (stereo_vo.h, mono_vo.h), which see only
+// ideal images and geometry.
 //
 //   StereoImageSource source(dataset);                 // throws Error for an unusable rig
 //   StereoVisualOdometry vo(source.geometry(), options);
@@ -29,11 +30,6 @@
 #include "traverse/stereo/triangulation.h"
 
 namespace traverse {
-
-// The image at `path` as 8-bit grey (colour converted, 16-bit scaled by
-// 1/257); empty when it cannot be decoded or has another type, with the
-// reason in `why` when given (io/image_file.h).
-cv::Mat ReadGreyImage(const std::filesystem::path& path, std::string* why = nullptr);
 
 // Before any work, for the first `frames` frames and each of `cameras`
 // (left images for cameras[0], right for cameras[1]): throws Error naming
