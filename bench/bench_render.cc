@@ -6,6 +6,9 @@
 // 640×480 and 1024×768 on one and two threads. Each iteration moves the
 // camera 0.2 m (as a rover between frames), so the new ground it sees is
 // baked in the timed render; the pyramid was filled by a first render.
+// BM_BakedParts: BM_Baked at 640×480 on one thread without shadows (1),
+// without supersampling (2) or without both (3), and the tiles baked per
+// frame. BM_BakeTile/L: baking one tile of level L.
 // BM_RenderWarm / BM_RenderCold: the exact caster (the reference), warm and
 // on a fresh terrain.
 //
@@ -75,6 +78,44 @@ BENCHMARK(BM_Baked)
     ->Unit(benchmark::kMillisecond)
     ->MinTime(3.0)
     ->UseRealTime();
+
+// What the parts cost: range(0) = 0 everything, 1 no shadows, 2 centre rays
+// only, 3 neither (640×480, one thread, moving as BM_Baked).
+void BM_BakedParts(benchmark::State& state) {
+  const Terrain terrain(TerrainOptions{});
+  const BakedSurface baked(terrain);
+  const PinholeCamera cam = DevonCamera(640);
+  RenderOptions options;
+  options.shadows = (state.range(0) & 1) == 0;
+  options.samples_per_pixel = (state.range(0) & 2) == 0 ? 4 : 1;
+  Render(baked, cam, CameraPose(terrain, 10.0, 0.0), Lighting{}, options);
+  double x = 10.0;
+  const int64_t tiles0 = baked.CachedTiles();
+  int64_t frames = 0;
+  for (auto _ : state) {
+    x += 0.2;
+    ++frames;
+    benchmark::DoNotOptimize(Render(baked, cam, CameraPose(terrain, x, 0.0), Lighting{}, options));
+  }
+  state.counters["new_tiles"] = static_cast<double>(baked.CachedTiles() - tiles0) / static_cast<double>(frames);
+}
+BENCHMARK(BM_BakedParts)->DenseRange(0, 3)->Unit(benchmark::kMillisecond)->MinTime(3.0)->UseRealTime();
+
+// Baking one tile (33 × 33 samples of height, gradient and albedo) of level
+// range(0) (spacing 1 mm · 2^L) at fresh places along the traverse.
+void BM_BakeTile(benchmark::State& state) {
+  const Terrain terrain(TerrainOptions{});
+  const double h = 0.001 * std::ldexp(1.0, static_cast<int>(state.range(0)));
+  constexpr int kN = BakedSurface::kTileCells + 1;
+  std::vector<float> z(kN * kN), gx(kN * kN), gy(kN * kN), albedo(kN * kN);
+  double x = 5.0;
+  for (auto _ : state) {
+    x += 32 * h;
+    terrain.SampleGrid(x, 0.3, h, kN, kN, z.data(), gx.data(), gy.data(), albedo.data());
+    benchmark::DoNotOptimize(z.data());
+  }
+}
+BENCHMARK(BM_BakeTile)->DenseRange(0, 13)->Unit(benchmark::kMicrosecond);
 
 void BM_BakedCold(benchmark::State& state) {
   const PinholeCamera cam = DevonCamera(640);

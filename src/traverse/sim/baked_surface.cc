@@ -430,35 +430,41 @@ bool BakedSurface::Cast(const Ray& r, double t0, double t1, int min_level, Hit* 
   const auto level_end = [&](int level) {
     return level + 1 >= options_.levels || r.scale <= 0.0 ? kInf : spacing_[level + 1] / r.scale;
   };
+  // Casts the levels over [a, b], a stretch where the bound grids allow a hit.
+  const auto cast_levels = [&](double a, double b0) {
+    while (a < b0) {
+      int level = level_at(a);
+      while (level + 1 < options_.levels && level_end(level) <= a) ++level;  // rounding of log2
+      const double b = std::min(b0, level_end(level));
+      const int found = CastLevel<kShadow>(r, level, a, b, hit);
+      if (found == 1) return true;
+      if (found == -1) {
+        if constexpr (kShadow) return true;
+        // A seam: the coarser surface's crossing just before it.
+        const double back = 4.0 * spacing_[level] / std::max(std::hypot(r.dx, r.dy), 1e-3);
+        Hit before;
+        if (CastLevel<false>(r, level, std::max(0.0, a - back), a, &before) == 1) {
+          *hit = before;
+        } else {
+          Shade(r, level, a, hit);
+        }
+        return true;
+      }
+      if (b >= b0) break;
+      a = b;
+    }
+    return false;
+  };
   return Walk(r, t0, t1, 0.0, 0.0, kBoundCell[1], bound_nx_[1], bound_ny_[1],
               [&](int64_t i1, int64_t j1, double a1, double b1) {
     if (!BelowBound(r, Bound(1, i1, j1), &a1, &b1)) return false;
+    // Where the level's blocks are as large as the fine bound cells, those
+    // cells prune nothing the blocks do not (and would cost a bound each).
+    if (spacing_[level_at(a1)] * kBlockCells >= kBoundCell[0]) return cast_levels(a1, b1);
     return Walk(r, a1, b1, 0.0, 0.0, kBoundCell[0], bound_nx_[0], bound_ny_[0],
                 [&](int64_t i0, int64_t j0, double a0, double b0) {
       if (!BelowBound(r, Bound(0, i0, j0), &a0, &b0)) return false;
-      double a = a0;
-      while (a < b0) {
-        int level = level_at(a);
-        while (level + 1 < options_.levels && level_end(level) <= a) ++level;  // rounding of log2
-        const double b = std::min(b0, level_end(level));
-        const int found = CastLevel<kShadow>(r, level, a, b, hit);
-        if (found == 1) return true;
-        if (found == -1) {
-          if constexpr (kShadow) return true;
-          // A seam: the coarser surface's crossing just before it.
-          const double back = 4.0 * spacing_[level] / std::max(std::hypot(r.dx, r.dy), 1e-3);
-          Hit before;
-          if (CastLevel<false>(r, level, std::max(0.0, a - back), a, &before) == 1) {
-            *hit = before;
-          } else {
-            Shade(r, level, a, hit);
-          }
-          return true;
-        }
-        if (b >= b0) break;
-        a = b;
-      }
-      return false;
+      return cast_levels(a0, b0);
     });
   });
 }

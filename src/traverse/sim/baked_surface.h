@@ -35,7 +35,8 @@
 // 4 × 4-cell block; a bilinear cell lies below the maximum of its corners.
 // Above the tiles, a grid of 2 m cells and one of 16 m cells hold
 // Surface::HeightBound, so tiles under a ray are baked only where it passes
-// below a certified bound. Rays walk every grid with the voxel traversal of
+// below a certified bound (the 2 m grid only where the level's 4 × 4-cell
+// blocks are smaller than its cells: farther out it prunes nothing more). Rays walk every grid with the voxel traversal of
 // Amanatides & Woo (Eurographics 1987) and intersect bilinear cells in closed
 // form (the height of the patch along a ray is a quadratic in t). Cf.
 // Tevs, Ihrke & Seidel, "Maximum mipmaps for fast, accurate, and scalable
