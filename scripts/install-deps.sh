@@ -10,7 +10,7 @@ PACKAGES=(
   # lint (ctest label "lint"): scripts/check_layers.py, clang-tidy
   python3 clang-tidy
   # libraries
-  libeigen3-dev libopencv-dev libceres-dev libgdal-dev gdal-bin libproj-dev proj-bin
+  libeigen3-dev libopencv-dev libopencv-contrib-dev libceres-dev libgdal-dev gdal-bin libproj-dev proj-bin
   libpng-dev libspdlog-dev libfmt-dev libcli11-dev nlohmann-json3-dev libcpp-httplib-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev

@@ -14,6 +14,7 @@ add_subdirectory(sim)
 add_subdirectory(features)
 add_subdirectory(stereo)
 add_subdirectory(odometry)
+add_subdirectory(tracking)
 add_subdirectory(app)
 
 # libtraverse: every module in one link target.

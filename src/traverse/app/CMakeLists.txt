@@ -6,9 +6,10 @@ traverse_module(app
     info_command.cc
     odometry_command.cc
     simulate_command.cc
+    track_command.cc
   DEPS
-    traverse_util traverse_camera traverse_io traverse_sim traverse_odometry
-    CLI11::CLI11 fmt::fmt opencv_core
+    traverse_util traverse_camera traverse_io traverse_sim traverse_odometry traverse_tracking
+    CLI11::CLI11 fmt::fmt opencv_core opencv_imgcodecs
 )
 target_compile_definitions(traverse_app PRIVATE TRAVERSE_DEFAULT_DATA_DIR="${TRAVERSE_DATA_DIR}")
 

@@ -89,5 +89,6 @@ int RunDemo(int argc, char** argv);
 int RunInfo(int argc, char** argv);
 int RunOdometry(int argc, char** argv);
 int RunSimulate(int argc, char** argv);
+int RunTrack(int argc, char** argv);
 
 }  // namespace traverse::app

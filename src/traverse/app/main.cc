@@ -22,6 +22,8 @@ constexpr CommandEntry kCommands[] = {
      traverse::app::RunSimulate},
     {"odometry", "the rover's trajectory from stereo visual odometry or wheel + gyro dead reckoning",
      traverse::app::RunOdometry},
+    {"track", "follow a designated target through a stereo dataset (NCC + affine templates + stereo)",
+     traverse::app::RunTrack},
     {"eval", "ATE / RPE / % of distance / KITTI segment errors of a trajectory against ground truth",
      traverse::app::RunEval},
     {"info", "describe a dataset folder, PDS3 camera product or trajectory (validating it)",

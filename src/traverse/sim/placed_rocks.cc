@@ -38,6 +38,8 @@ SurfaceWithPlacedRocks::SurfaceWithPlacedRocks(const Surface& base, std::vector<
       throw Error("PlacedRock", field + ".embed_fraction", "a value in [0, 0.9)");
     }
     center_z_.push_back(base_.Height(r.center.x(), r.center.y()) - r.embed_fraction * r.height_m);
+    texture_.emplace_back(FbmOptions{.wavelength_m = 0.06, .octaves = 6, .lacunarity = 2.0, .gain = 0.7},
+                          0x70c4ULL + 7919ULL * i);
   }
 }
 
@@ -75,17 +77,15 @@ double SurfaceWithPlacedRocks::Height(double x, double y) const {
   return RockAt(x, y, &z) >= 0 ? z : base_.Height(x, y);
 }
 
-double SurfaceWithPlacedRocks::Albedo(double x, double y) const {
-  double z = 0.0;
-  const int i = RockAt(x, y, &z);
-  if (i < 0) return base_.Albedo(x, y);
-  const PlacedRock& r = rocks_[static_cast<size_t>(i)];
-  return std::clamp(r.albedo * (1.0 + 0.35 * Mottle(Local(r, {x, y}))), 0.01, 0.99);
-}
+double SurfaceWithPlacedRocks::Albedo(double x, double y) const { return FilteredAlbedo(x, y, 0.0); }
 
 double SurfaceWithPlacedRocks::FilteredAlbedo(double x, double y, double footprint_m) const {
   double z = 0.0;
-  return RockAt(x, y, &z) >= 0 ? Albedo(x, y) : base_.FilteredAlbedo(x, y, footprint_m);
+  const int i = RockAt(x, y, &z);
+  if (i < 0) return base_.FilteredAlbedo(x, y, footprint_m);
+  const PlacedRock& r = rocks_[static_cast<size_t>(i)];
+  const double texture = std::exp(0.5 * texture_[static_cast<size_t>(i)].FilteredValue(x, y, footprint_m));
+  return std::clamp(r.albedo * texture * (1.0 + 0.2 * Mottle(Local(r, {x, y}))), 0.01, 0.99);
 }
 
 Eigen::Vector3d SurfaceWithPlacedRocks::Normal(double x, double y) const {

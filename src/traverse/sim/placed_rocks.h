@@ -2,11 +2,14 @@
 // science target of the target-approach scenario, or test objects with
 // exactly known geometry. Each rock is the upper half of an ellipsoid whose
 // centre sits `embed_fraction` of its height below the ground at its centre,
-// so it rests in the ground without floating edges.
+// so it rests in the ground without floating edges. Its albedo carries a
+// fractal mineral texture at every scale a camera approaching it resolves,
+// as real rocks do (a target can then be tracked on its own texture).
 #pragma once
 
 #include <vector>
 
+#include "traverse/sim/noise.h"
 #include "traverse/sim/surface.h"
 
 namespace traverse::sim {
@@ -17,7 +20,7 @@ struct PlacedRock {
   double semi_axis_b_m = 0.12;  // across [m], > 0
   double height_m = 0.15;       // semi-axis c above the ellipsoid centre [m], > 0
   double yaw_rad = 0.0;
-  double albedo = 0.45;         // mean albedo, in (0, 1)
+  double albedo = 0.45;         // mean albedo, in (0, 1), modulated by the rock's texture
   double embed_fraction = 0.2;  // in [0, 0.9)
 };
 
@@ -60,6 +63,9 @@ class SurfaceWithPlacedRocks : public Surface {
   const Surface& base_;
   std::vector<PlacedRock> rocks_;
   std::vector<double> center_z_;
+  // Per rock: its mineral texture, fractal from 6 cm down to 2 mm (albedo
+  // multiplied by exp(0.5 · value), prefiltered to the footprint).
+  std::vector<Fbm> texture_;
 };
 
 }  // namespace traverse::sim

@@ -292,7 +292,7 @@ Scenario MakeScenario(const std::string& name, const ScenarioOverrides& o) {
     s.terrain.rock_cover_fraction = 0.10;
     s.terrain.hummock_amplitude_m = 0.05;
     const Eigen::Vector2d target(10.0, 0.8);
-    s.placed_rocks = {PlacedRock{target, 0.16, 0.12, 0.14, 0.3, 0.55, 0.2}};
+    s.placed_rocks = {PlacedRock{target, 0.16, 0.12, 0.14, 0.3, 0.35, 0.2}};
     TargetApproachOptions approach;
     approach.step_length_m = 0.25;
     approach.max_heading_change_rad = 10.0 * kDeg;

@@ -1,0 +1,621 @@
+#include "traverse/tracking/target_tracker.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <Eigen/Dense>
+#include <fmt/format.h>
+#include <opencv2/imgproc.hpp>
+
+#include "traverse/util/error.h"
+
+namespace traverse {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+using Warp = Eigen::Matrix<double, 2, 3>;  // y = A x + b: [A | b]
+
+void Require(bool ok, const char* field, const std::string& expectation) {
+  if (!ok) throw OptionError("TargetTrackerOptions", field, expectation);
+}
+
+// Bilinear sample of a CV_32F image; NaN outside [0, w-1] × [0, h-1].
+inline double Sample(const cv::Mat& img, double x, double y) {
+  if (!(x >= 0.0 && y >= 0.0 && x <= img.cols - 1 && y <= img.rows - 1)) return kNaN;
+  const int x0 = std::min(static_cast<int>(x), img.cols - 2 < 0 ? 0 : img.cols - 2);
+  const int y0 = std::min(static_cast<int>(y), img.rows - 2 < 0 ? 0 : img.rows - 2);
+  const double fx = x - x0, fy = y - y0;
+  const float* r0 = img.ptr<float>(y0);
+  const float* r1 = img.ptr<float>(std::min(y0 + 1, img.rows - 1));
+  const int x1 = std::min(x0 + 1, img.cols - 1);
+  return (r0[x0] * (1 - fx) + r0[x1] * fx) * (1 - fy) + (r1[x0] * (1 - fx) + r1[x1] * fx) * fy;
+}
+
+// Full-resolution pixel <-> pyramid level L pixel (pyrDown halves about
+// pixel centres: level pixel k covers full pixels 2^L k ... 2^L (k + 1) − 1).
+inline double ToLevel(double full, int level) { return (full + 0.5) / std::ldexp(1.0, level) - 0.5; }
+inline double ToFull(double lev, int level) { return (lev + 0.5) * std::ldexp(1.0, level) - 0.5; }
+
+Warp WarpToLevel(const Warp& w, int level) {
+  Warp out;
+  const double s = std::ldexp(1.0, -level);
+  out.leftCols<2>() = w.leftCols<2>() * s;
+  out(0, 2) = ToLevel(w(0, 2), level);
+  out(1, 2) = ToLevel(w(1, 2), level);
+  return out;
+}
+
+Warp WarpToFull(const Warp& w, int level) {
+  Warp out;
+  const double s = std::ldexp(1.0, level);
+  out.leftCols<2>() = w.leftCols<2>() * s;
+  out(0, 2) = ToFull(w(0, 2), level);
+  out(1, 2) = ToFull(w(1, 2), level);
+  return out;
+}
+
+double WarpScale(const Warp& w) { return std::sqrt(std::abs(w.leftCols<2>().determinant())); }
+
+// Sub-pixel offset of a peak from three samples (parabola), in [-0.5, 0.5].
+inline double Parabola(double a, double b, double c) {
+  const double d = a - 2.0 * b + c;
+  if (!(d < 0.0)) return 0.0;
+  return std::clamp(0.5 * (a - c) / d, -0.5, 0.5);
+}
+
+// Weighted normalised cross-correlation of two equally long sample vectors.
+double Ncc(const std::vector<double>& a, const std::vector<float>& b, const std::vector<float>& w) {
+  double sw = 0, ma = 0, mb = 0;
+  for (size_t k = 0; k < a.size(); ++k) {
+    sw += w[k];
+    ma += w[k] * a[k];
+    mb += w[k] * b[k];
+  }
+  if (!(sw > 0)) return 0.0;
+  ma /= sw;
+  mb /= sw;
+  double sab = 0, saa = 0, sbb = 0;
+  for (size_t k = 0; k < a.size(); ++k) {
+    const double da = a[k] - ma, db = b[k] - mb;
+    sab += w[k] * da * db;
+    saa += w[k] * da * da;
+    sbb += w[k] * db * db;
+  }
+  return saa > 0 && sbb > 0 ? sab / std::sqrt(saa * sbb) : 0.0;
+}
+
+}  // namespace
+
+// One original template and the inverse compositional data of its affine
+// alignment (Baker & Matthews 2004, section 3.2): the steepest-descent
+// images ∇T ∂W/∂p and the inverse Gauss–Newton Hessian, computed once.
+struct TargetTracker::Template {
+  int size = 0;
+  std::vector<Eigen::Vector2d> x;  // template coordinates (offsets from the designated pixel)
+  std::vector<float> t;            // intensities, zero weighted mean
+  // 1 where stereo puts the pixel on the target's surface (its disparity
+  // within the tolerance of the designated point's), else 0: parallax
+  // between the target and the ground before or behind it would bias the
+  // affine fit as the view changes.
+  std::vector<float> w;
+  double t_std = 0.0;
+  std::vector<Eigen::Matrix<double, 6, 1>> sd;
+  Eigen::Matrix<double, 6, 6> h_inv = Eigen::Matrix<double, 6, 6>::Zero();
+};
+
+void TargetTrackerOptions::Check() const {
+  Require(!template_sizes_px.empty() && template_sizes_px.size() <= 8, "template_sizes_px", "1 to 8 template sizes");
+  for (size_t k = 0; k < template_sizes_px.size(); ++k) {
+    const int s = template_sizes_px[k];
+    Require(s >= 7 && s <= 255 && s % 2 == 1, "template_sizes_px", fmt::format("odd sizes in [7, 255] px, got {}", s));
+    Require(k == 0 || s < template_sizes_px[k - 1], "template_sizes_px", "strictly decreasing sizes");
+  }
+  Require(search_radius_px >= 1 && search_radius_px <= 4096, "search_radius_px",
+          fmt::format("a radius in [1, 4096] px, got {}", search_radius_px));
+  Require(min_ncc > -1 && min_ncc < 1, "min_ncc", fmt::format("a score in (-1, 1), got {}", min_ncc));
+  Require(min_affine_ncc > -1 && min_affine_ncc < 1, "min_affine_ncc",
+          fmt::format("a score in (-1, 1), got {}", min_affine_ncc));
+  Require(max_affine_shift_px > 0 && std::isfinite(max_affine_shift_px), "max_affine_shift_px",
+          fmt::format("a positive shift [px], got {}", max_affine_shift_px));
+  Require(affine_iterations >= 1 && affine_iterations <= 1000, "affine_iterations",
+          fmt::format("1 to 1000 iterations, got {}", affine_iterations));
+  Require(affine_epsilon_px > 0 && std::isfinite(affine_epsilon_px), "affine_epsilon_px",
+          fmt::format("a positive step [px], got {}", affine_epsilon_px));
+  Require(min_texture_dn > 0 && std::isfinite(min_texture_dn), "min_texture_dn",
+          fmt::format("a positive standard deviation [DN], got {}", min_texture_dn));
+  Require(stereo_window_px >= 5 && stereo_window_px <= 255 && stereo_window_px % 2 == 1, "stereo_window_px",
+          fmt::format("an odd window in [5, 255] px, got {}", stereo_window_px));
+  Require(min_stereo_ncc > -1 && min_stereo_ncc < 1, "min_stereo_ncc",
+          fmt::format("a score in (-1, 1), got {}", min_stereo_ncc));
+  Require(min_range_m > 0 && max_range_m > min_range_m && std::isfinite(max_range_m), "min_range_m/max_range_m",
+          fmt::format("0 < min_range_m < max_range_m, got {} and {}", min_range_m, max_range_m));
+  Require(surface_depth_tolerance > 0 && surface_depth_tolerance < 1, "surface_depth_tolerance",
+          fmt::format("a fraction in (0, 1), got {}", surface_depth_tolerance));
+  Require(recent_template_px == 0 || (recent_template_px >= 7 && recent_template_px <= 255 && recent_template_px % 2 == 1),
+          "recent_template_px", fmt::format("0 or an odd size in [7, 255] px, got {}", recent_template_px));
+  Require(recent_bound_px > 0 && std::isfinite(recent_bound_px), "recent_bound_px",
+          fmt::format("a positive bound [px], got {}", recent_bound_px));
+  Require(prediction_error_abs_m > 0 && std::isfinite(prediction_error_abs_m), "prediction_error_abs_m",
+          fmt::format("a positive error [m], got {}", prediction_error_abs_m));
+  Require(prediction_error_rel >= 0 && std::isfinite(prediction_error_rel), "prediction_error_rel",
+          fmt::format("a non-negative fraction, got {}", prediction_error_rel));
+  Require(verify_sigmas > 0 && std::isfinite(verify_sigmas), "verify_sigmas",
+          fmt::format("a positive factor, got {}", verify_sigmas));
+}
+
+const char* TargetStatusName(TargetStatus status) {
+  switch (status) {
+    case TargetStatus::kTracked: return "tracked";
+    case TargetStatus::kPredicted: return "predicted";
+    case TargetStatus::kLost: return "lost";
+  }
+  return "?";
+}
+
+TargetTracker::TargetTracker(const RectifiedGeometry& geometry, const TargetTrackerOptions& options)
+    : geometry_(geometry), options_(options) {
+  if (!geometry_.IsValid()) throw Error("TargetTracker", "geometry", "a valid rectified stereo geometry");
+  options_.Check();
+}
+
+TargetTracker::~TargetTracker() = default;
+TargetTracker::TargetTracker(TargetTracker&&) noexcept = default;
+TargetTracker& TargetTracker::operator=(TargetTracker&&) noexcept = default;
+
+Eigen::Vector2d TargetTracker::Project(const Eigen::Vector3d& p) const {
+  return {geometry_.cu_px + geometry_.fx_px * p.x() / p.z(), geometry_.cv_px + geometry_.fy_px * p.y() / p.z()};
+}
+
+double TargetTracker::PredictionBound(const Eigen::Vector3d& p) const {
+  return options_.prediction_error_abs_m + options_.prediction_error_rel * p.norm();
+}
+
+void TargetTracker::BuildPyramid(const cv::Mat& left) {
+  pyramid_.clear();
+  cv::Mat base;
+  left.convertTo(base, CV_32F);
+  pyramid_.push_back(base);
+  while (pyramid_.size() < 7 && std::min(pyramid_.back().cols, pyramid_.back().rows) >= 64) {
+    cv::Mat next;
+    cv::pyrDown(pyramid_.back(), next);
+    pyramid_.push_back(next);
+  }
+}
+
+std::optional<Eigen::Vector3d> TargetTracker::StereoPoint(const cv::Mat& left, const cv::Mat& right,
+                                                          const Eigen::Vector2d& pixel, double d_min, double d_max,
+                                                          double* score) const {
+  if (score != nullptr) *score = kNaN;
+  const int w = options_.stereo_window_px, h = w / 2;
+  d_min = std::max(d_min, 0.0);
+  if (!(d_max > d_min)) return std::nullopt;
+  const double u = pixel.x(), v = pixel.y();
+  if (u - h < 0 || v - h < 0 || u + h > left.cols - 1 || v + h > left.rows - 1) return std::nullopt;
+  // The right strip covers the window at every disparity in [d_min, d_max];
+  // it is clipped to the image (large disparities may leave it).
+  const double strip_lo = std::max(u - d_max - h, 0.0), strip_hi = std::min(u - d_min + h, right.cols - 1.0);
+  const int strip_w = static_cast<int>(std::floor(strip_hi - strip_lo));
+  if (strip_w < w + 2) return std::nullopt;
+  cv::Mat patch, strip;
+  cv::getRectSubPix(left, cv::Size(w, w), cv::Point2f(static_cast<float>(u), static_cast<float>(v)), patch, CV_32F);
+  // Strip columns sample right-image columns strip_lo + k (a fractional start
+  // keeps the template's sub-pixel position).
+  const double strip_cx = strip_lo + 0.5 * (strip_w - 1);
+  cv::getRectSubPix(right, cv::Size(strip_w, w), cv::Point2f(static_cast<float>(strip_cx), static_cast<float>(v)), strip,
+                    CV_32F);
+  cv::Mat result;
+  cv::matchTemplate(strip, patch, result, cv::TM_CCOEFF_NORMED);
+  cv::Point best;
+  double best_score = 0;
+  cv::minMaxLoc(result, nullptr, &best_score, nullptr, &best);
+  if (score != nullptr) *score = best_score;
+  if (!(best_score >= options_.min_stereo_ncc)) return std::nullopt;
+  double off = 0.0;
+  if (best.x > 0 && best.x + 1 < result.cols) {
+    const float* r = result.ptr<float>(0);
+    off = Parabola(r[best.x - 1], r[best.x], r[best.x + 1]);
+  }
+  const double u_right = strip_lo + best.x + off + h;
+  const double d = u - u_right;
+  if (!(d > d_min - 0.5 && d < d_max + 0.5) || !(d > 0)) return std::nullopt;
+  const double z = geometry_.fx_px * geometry_.baseline_m / d;
+  return Eigen::Vector3d((u - geometry_.cu_px) * z / geometry_.fx_px, (v - geometry_.cv_px) * z / geometry_.fy_px, z);
+}
+
+bool TargetTracker::BuildTemplate(const cv::Mat& image, const Eigen::Vector2d& pixel, int size,
+                                  const std::vector<float>* mask, int mask_half, Template* out) {
+  Template& t = *out;
+  t = Template{};
+  t.size = size;
+  const int h = size / 2;
+  const int side = 2 * mask_half + 1;
+  std::vector<double> values;
+  for (int j = -h; j <= h; ++j) {
+    for (int i = -h; i <= h; ++i) {
+      const double x = pixel.x() + i, y = pixel.y() + j;
+      t.x.emplace_back(i, j);
+      t.w.push_back(mask != nullptr ? (*mask)[static_cast<size_t>((j + mask_half) * side + i + mask_half)] : 1.0f);
+      values.push_back(Sample(image, x, y));
+      const double gx = 0.5 * (Sample(image, x + 1, y) - Sample(image, x - 1, y));
+      const double gy = 0.5 * (Sample(image, x, y + 1) - Sample(image, x, y - 1));
+      if (std::isnan(values.back()) || std::isnan(gx) || std::isnan(gy)) return false;  // off the image
+      Eigen::Matrix<double, 6, 1> sd;
+      sd << gx * i, gy * i, gx * j, gy * j, gx, gy;
+      t.sd.push_back(sd);
+    }
+  }
+  double sw = 0.0;
+  for (const float w : t.w) sw += w;
+  if (sw < 12.0) {
+    std::fill(t.w.begin(), t.w.end(), 1.0f);
+    sw = static_cast<double>(values.size());
+  }
+  double mean = 0.0;
+  for (size_t k = 0; k < values.size(); ++k) mean += t.w[k] * values[k];
+  mean /= sw;
+  double var = 0.0;
+  Eigen::Matrix<double, 6, 6> hessian = Eigen::Matrix<double, 6, 6>::Zero();
+  for (size_t k = 0; k < values.size(); ++k) {
+    t.t.push_back(static_cast<float>(values[k] - mean));
+    var += t.w[k] * (values[k] - mean) * (values[k] - mean);
+    hessian += t.w[k] * t.sd[k] * t.sd[k].transpose();
+  }
+  t.t_std = std::sqrt(var / sw);
+  Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(hessian);
+  if (!(t.t_std > 1e-6) || !lu.isInvertible()) return false;
+  t.h_inv = lu.inverse();
+  return true;
+}
+
+std::vector<float> TargetTracker::SurfaceMask(const cv::Mat& left, const cv::Mat& right, const Eigen::Vector2d& pixel,
+                                              int half, double d0) const {
+  const double fb = geometry_.fx_px * geometry_.baseline_m;
+  const double tol = std::max(0.5, options_.surface_depth_tolerance * d0);
+  const int side = 2 * half + 1;
+  std::vector<float> on_surface(static_cast<size_t>(side * side), 1.0f);
+  TargetTrackerOptions small = options_;
+  small.stereo_window_px = 7;
+  small.min_stereo_ncc = 0.5;
+  const TargetTracker matcher(geometry_, small);
+  int kept = 0;
+  for (int j = -half; j <= half; ++j) {
+    for (int i = -half; i <= half; ++i) {
+      const Eigen::Vector2d q(pixel.x() + i, pixel.y() + j);
+      const std::optional<Eigen::Vector3d> pq = matcher.StereoPoint(left, right, q, d0 - 3.0 * tol, d0 + 3.0 * tol);
+      const bool on = pq && std::abs(fb / pq->z() - d0) <= tol;
+      on_surface[static_cast<size_t>((j + half) * side + i + half)] = on ? 1.0f : 0.0f;
+      kept += on ? 1 : 0;
+    }
+  }
+  // Too little left (a patch stereo cannot resolve): every pixel counts.
+  if (kept < side * side / 8) std::fill(on_surface.begin(), on_surface.end(), 1.0f);
+  return on_surface;
+}
+
+TargetState TargetTracker::Designate(const cv::Mat& left, const cv::Mat& right, const Eigen::Vector2d& pixel) {
+  if (left.empty() || right.empty() || left.type() != CV_8UC1 || right.size() != left.size()) {
+    throw Error("TargetTracker", "images", "a pair of 8-bit grey images of the same size");
+  }
+  const int half = options_.template_sizes_px.front() / 2;
+  if (!(pixel.allFinite() && pixel.x() >= -0.5 && pixel.y() >= -0.5 && pixel.x() <= left.cols - 0.5 &&
+        pixel.y() <= left.rows - 0.5)) {
+    throw Error("--target", "", fmt::format("a pixel inside the {}x{} image, got ({}, {})", left.cols, left.rows,
+                                            pixel.x(), pixel.y()));
+  }
+  if (pixel.x() - half - 1 < 0 || pixel.y() - half - 1 < 0 || pixel.x() + half + 1 > left.cols - 1 ||
+      pixel.y() + half + 1 > left.rows - 1) {
+    throw Error("--target", "",
+                fmt::format("a pixel at least {} px inside the image border (the largest template), got ({}, {})",
+                            half + 1, pixel.x(), pixel.y()));
+  }
+  {
+    const int size = options_.template_sizes_px.front();
+    cv::Mat patch;
+    cv::getRectSubPix(left, cv::Size(size, size), cv::Point2f(static_cast<float>(pixel.x()), static_cast<float>(pixel.y())),
+                      patch, CV_32F);
+    cv::Scalar mean, stddev;
+    cv::meanStdDev(patch, mean, stddev);
+    if (stddev[0] < options_.min_texture_dn) {
+      throw Error("--target", "",
+                  fmt::format("a textured point (the {} px patch at ({:.1f}, {:.1f}) varies by {:.2f} DN, below "
+                              "{} DN: sky, shadow or featureless ground)",
+                              size, pixel.x(), pixel.y(), stddev[0], options_.min_texture_dn));
+    }
+  }
+  left.convertTo(original_, CV_32F);
+  origin_ = pixel;
+  templates_.clear();
+  // Stereo over the whole range of depths.
+  const double fb = geometry_.fx_px * geometry_.baseline_m;
+  double score = kNaN;
+  const std::optional<Eigen::Vector3d> p =
+      StereoPoint(left, right, pixel, fb / options_.max_range_m, fb / options_.min_range_m, &score);
+  if (!p) {
+    throw Error("--target", "",
+                fmt::format("a point with a stereo match between {} and {} m (best NCC {:.2f} below {}, or no "
+                            "disparity in range: sky, too far or a patch the right camera does not see)",
+                            options_.min_range_m, options_.max_range_m, score, options_.min_stereo_ncc));
+  }
+  // The target's surface in the largest template.
+  const double d0 = fb / p->z();
+  const int hmax = options_.template_sizes_px.front() / 2;
+  const std::vector<float> on_surface = SurfaceMask(left, right, pixel, hmax, d0);
+  for (const int size : options_.template_sizes_px) {
+    Template t;
+    if (BuildTemplate(original_, pixel, size, &on_surface, hmax, &t)) {
+      templates_.push_back(std::move(t));
+    } else if (templates_.empty()) {
+      throw Error("--target", "", "a patch with gradients in two directions");
+    }  // a smaller template without enough structure is not used
+  }
+  warp_ << 1, 0, pixel.x(), 0, 1, pixel.y();
+  previous_ = original_;
+  previous_pixel_ = pixel;
+  previous_mask_ = SurfaceMask(left, right, pixel, 4, d0);
+  lost_ = false;
+  state_ = TargetState{};
+  state_.pixel = pixel;
+  state_.predicted = pixel;
+  state_.point = *p;
+  state_.stereo_ok = true;
+  state_.ncc = 1.0;
+  state_.affine_ncc = 1.0;
+  state_.affine_levels = static_cast<int>(templates_.size());
+  const double hl = options_.template_sizes_px.front() / 2.0;
+  for (const auto& c : {Eigen::Vector2d(-hl, -hl), Eigen::Vector2d(hl, -hl), Eigen::Vector2d(hl, hl),
+                        Eigen::Vector2d(-hl, hl)}) {
+    state_.outline.push_back(warp_.leftCols<2>() * c + warp_.col(2));
+  }
+  return state_;
+}
+
+bool TargetTracker::AlignLevel(const Template& t, const cv::Mat& image, Warp* warp, double* ncc) const {
+  Eigen::Matrix3d m = Eigen::Matrix3d::Identity();
+  m.topRows<2>() = *warp;
+  const size_t n = t.x.size();
+  std::vector<double> values(n);
+  const double corner = t.size / 2.0;
+  for (int it = 0; it < options_.affine_iterations; ++it) {
+    double mean = 0.0, sw = 0.0;
+    for (size_t k = 0; k < n; ++k) {
+      const Eigen::Vector2d y = m.topLeftCorner<2, 2>() * t.x[k] + m.topRightCorner<2, 1>();
+      values[k] = Sample(image, y.x(), y.y());
+      if (std::isnan(values[k])) return false;  // the template left the image
+      mean += t.w[k] * values[k];
+      sw += t.w[k];
+    }
+    mean /= sw;
+    double var = 0.0;
+    for (size_t k = 0; k < n; ++k) var += t.w[k] * (values[k] - mean) * (values[k] - mean);
+    const double s = std::sqrt(var / sw);
+    if (!(s > 1e-6)) return false;
+    // Error of the gain/offset-normalised image against the template.
+    Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
+    const double gain = t.t_std / s;
+    for (size_t k = 0; k < n; ++k) b += t.sd[k] * (t.w[k] * ((values[k] - mean) * gain - t.t[k]));
+    const Eigen::Matrix<double, 6, 1> dp = t.h_inv * b;
+    Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+    d(0, 0) += dp(0);
+    d(1, 0) += dp(1);
+    d(0, 1) += dp(2);
+    d(1, 1) += dp(3);
+    d(0, 2) += dp(4);
+    d(1, 2) += dp(5);
+    if (!(std::abs(d.topLeftCorner<2, 2>().determinant()) > 1e-9)) return false;
+    m = m * d.inverse();
+    if (!m.allFinite()) return false;
+    // The largest displacement of a template corner by this update.
+    const double step = std::abs(dp(4)) + std::abs(dp(5)) + corner * (dp.head<4>().cwiseAbs().sum());
+    if (step < options_.affine_epsilon_px) break;
+  }
+  for (size_t k = 0; k < n; ++k) {
+    const Eigen::Vector2d y = m.topLeftCorner<2, 2>() * t.x[k] + m.topRightCorner<2, 1>();
+    values[k] = Sample(image, y.x(), y.y());
+    if (std::isnan(values[k])) return false;
+  }
+  *ncc = Ncc(values, t.t, t.w);
+  *warp = m.topRows<2>();
+  return true;
+}
+
+TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, const Rigid3d& cur_from_prev) {
+  if (!designated()) throw Error("TargetTracker", "Update", "a designated target (call Designate first)");
+  if (left.empty() || right.empty() || left.type() != CV_8UC1 || right.size() != left.size()) {
+    throw Error("TargetTracker", "images", "a pair of 8-bit grey images of the same size");
+  }
+  TargetState s;
+  const Eigen::Vector3d p_pred = cur_from_prev * state_.point;
+  s.point = p_pred;
+  if (lost_ || !(p_pred.z() > 1e-3)) {
+    lost_ = true;
+    s.status = TargetStatus::kLost;
+    s.predicted = s.pixel = p_pred.z() > 1e-3 ? Project(p_pred) : state_.pixel;
+    s.ncc = s.affine_ncc = kNaN;
+    state_ = s;
+    return s;
+  }
+  const Eigen::Vector2d u_pred = Project(p_pred);
+  s.predicted = u_pred;
+  const int min_half = options_.template_sizes_px.back() / 2;
+  if (!(u_pred.x() >= min_half && u_pred.y() >= min_half && u_pred.x() <= left.cols - 1 - min_half &&
+        u_pred.y() <= left.rows - 1 - min_half)) {
+    lost_ = true;
+    s.status = TargetStatus::kLost;
+    s.pixel = u_pred;
+    s.ncc = s.affine_ncc = kNaN;
+    state_ = s;
+    return s;
+  }
+  BuildPyramid(left);
+
+  // 1. Predicted warp: the previous one, scaled by the range change about
+  // the predicted pixel.
+  const double range_ratio = state_.point.z() / p_pred.z();
+  Warp w;
+  w.leftCols<2>() = warp_.leftCols<2>() * range_ratio;
+  w.col(2) = u_pred;
+  const double scale = WarpScale(w);
+  const int level = std::clamp(static_cast<int>(std::lround(std::log2(std::max(scale, 1.0)))), 0,
+                               static_cast<int>(pyramid_.size()) - 1);
+  const cv::Mat& img = pyramid_[static_cast<size_t>(level)];
+  Warp wl = WarpToLevel(w, level);
+
+  // 2. Coarse NCC search with the largest template warped by the prediction.
+  {
+    const Template& t = templates_.front();
+    const Eigen::Matrix2d a = wl.leftCols<2>();
+    const Eigen::Matrix2d a_inv = a.inverse();
+    const double sl = WarpScale(wl);
+    const int mh = std::max(3, static_cast<int>(std::lround(0.5 * (t.size - 1) * sl)));
+    cv::Mat templ(2 * mh + 1, 2 * mh + 1, CV_32F);
+    bool ok = true;
+    for (int j = -mh; j <= mh && ok; ++j) {
+      for (int i = -mh; i <= mh; ++i) {
+        const Eigen::Vector2d x = a_inv * Eigen::Vector2d(i, j);
+        const double v = Sample(original_, origin_.x() + x.x(), origin_.y() + x.y());
+        if (std::isnan(v)) {
+          ok = false;
+          break;
+        }
+        templ.at<float>(j + mh, i + mh) = static_cast<float>(v);
+      }
+    }
+    // Search radius: the prediction's error bound seen at this range, at
+    // least the configured radius, in level pixels.
+    const double bound_px = options_.verify_sigmas * geometry_.fx_px * PredictionBound(p_pred) / p_pred.z();
+    const double radius_full = std::min(std::max<double>(options_.search_radius_px, bound_px),
+                                        0.5 * std::max(left.cols, left.rows));
+    const int r = std::max(2, static_cast<int>(std::ceil(radius_full / std::ldexp(1.0, level))));
+    const Eigen::Vector2d c = wl.col(2);
+    const int x0 = std::max(0, static_cast<int>(std::floor(c.x())) - r - mh);
+    const int y0 = std::max(0, static_cast<int>(std::floor(c.y())) - r - mh);
+    const int x1 = std::min(img.cols, static_cast<int>(std::floor(c.x())) + r + mh + 2);
+    const int y1 = std::min(img.rows, static_cast<int>(std::floor(c.y())) + r + mh + 2);
+    s.ncc = kNaN;
+    if (ok && x1 - x0 > templ.cols + 1 && y1 - y0 > templ.rows + 1) {
+      cv::Mat result;
+      cv::matchTemplate(img(cv::Rect(x0, y0, x1 - x0, y1 - y0)), templ, result, cv::TM_CCOEFF_NORMED);
+      cv::Point best;
+      double best_score = 0.0;
+      cv::minMaxLoc(result, nullptr, &best_score, nullptr, &best);
+      s.ncc = best_score;
+      if (best_score >= options_.min_ncc) {
+        double ox = 0, oy = 0;
+        if (best.x > 0 && best.x + 1 < result.cols) {
+          ox = Parabola(result.at<float>(best.y, best.x - 1), result.at<float>(best.y, best.x),
+                        result.at<float>(best.y, best.x + 1));
+        }
+        if (best.y > 0 && best.y + 1 < result.rows) {
+          oy = Parabola(result.at<float>(best.y - 1, best.x), result.at<float>(best.y, best.x),
+                        result.at<float>(best.y + 1, best.x));
+        }
+        wl(0, 2) = x0 + best.x + ox + mh;
+        wl(1, 2) = y0 + best.y + oy + mh;
+      } else {
+        s.fallbacks.push_back("prediction");
+      }
+    } else {
+      s.fallbacks.push_back("prediction");
+    }
+  }
+  const bool coarse_ok = s.fallbacks.empty();
+
+  // 3. Affine alignment, largest template first.
+  s.affine_levels = 0;
+  s.affine_ncc = kNaN;
+  for (size_t k = 0; k < templates_.size(); ++k) {
+    Warp trial = wl;
+    double ncc = 0.0;
+    const bool ok = AlignLevel(templates_[k], img, &trial, &ncc);
+    const double shift = (trial.col(2) - wl.col(2)).norm();
+    const double trial_scale = WarpScale(trial);
+    if (ok && ncc >= options_.min_affine_ncc && shift <= options_.max_affine_shift_px &&
+        trial_scale > 0.25 * WarpScale(wl) && trial_scale < 4.0 * WarpScale(wl)) {
+      wl = trial;
+      s.affine_ncc = ncc;
+      ++s.affine_levels;
+    } else {
+      s.fallbacks.push_back(fmt::format("affine level {}", k + 1));
+    }
+  }
+  if (!coarse_ok && s.affine_levels == 0) {
+    // Nothing matched: the prediction stands.
+    s.status = TargetStatus::kPredicted;
+    s.pixel = u_pred;
+    s.point = p_pred;
+    s.scale = scale;
+    warp_ = w;
+  } else {
+    const Warp previous_warp = warp_;
+    warp_ = WarpToFull(wl, level);
+    s.status = TargetStatus::kTracked;
+    s.pixel = warp_.col(2);
+    s.scale = WarpScale(warp_);
+    // 3b. The recent template: the last image's patch around the last
+    // tracked point, aligned at full resolution from where the original's
+    // alignment moved it (the warp between the two images), kept when it
+    // lands within the original's error bound (Matthews, Ishikawa & Baker,
+    // "The template update problem", PAMI 2004: the original corrects the
+    // drift of the updated template, the updated one the original's bias).
+    if (options_.recent_template_px > 0 && !previous_.empty()) {
+      Template recent;
+      // As large as the target has grown, up to recent_template_px.
+      const int size = std::clamp(2 * static_cast<int>(std::lround(4.5 * state_.scale)) + 1, 9,
+                                  std::max(9, options_.recent_template_px));
+      if (BuildTemplate(previous_, previous_pixel_, size, &previous_mask_, size / 2, &recent)) {
+        Eigen::Matrix3d cur = Eigen::Matrix3d::Identity(), prev = Eigen::Matrix3d::Identity();
+        cur.topRows<2>() = warp_;
+        prev.topRows<2>() = previous_warp;
+        const Eigen::Matrix3d rel = cur * prev.inverse();
+        Warp wr;
+        wr.leftCols<2>() = rel.topLeftCorner<2, 2>();
+        wr.col(2) = rel.topLeftCorner<2, 2>() * previous_pixel_ + rel.topRightCorner<2, 1>();
+        const Eigen::Vector2d start = wr.col(2);
+        double ncc = 0.0;
+        const bool ok = AlignLevel(recent, pyramid_.front(), &wr, &ncc);
+        const double bound = options_.recent_bound_px * std::max(1.0, s.scale);
+        if (ok && ncc >= options_.min_affine_ncc && (wr.col(2) - s.pixel).norm() <= bound &&
+            (wr.col(2) - start).norm() <= bound) {
+          s.pixel = wr.col(2);
+          s.recent_ncc = ncc;
+        } else {
+          s.fallbacks.push_back("recent template");
+        }
+      }
+    }
+    // 4. Stereo verification around the predicted disparity.
+    const double bound = PredictionBound(p_pred) * options_.verify_sigmas;
+    const double fb = geometry_.fx_px * geometry_.baseline_m;
+    const double z_lo = std::max(p_pred.z() - bound, options_.min_range_m);
+    const double z_hi = p_pred.z() + bound;
+    const std::optional<Eigen::Vector3d> p = StereoPoint(left, right, s.pixel, fb / z_hi, fb / z_lo);
+    if (p && (*p - p_pred).norm() <= bound) {
+      s.point = *p;
+      s.stereo_ok = true;
+    } else {
+      // The predicted range along the tracked pixel's ray.
+      const Eigen::Vector3d ray((s.pixel.x() - geometry_.cu_px) / geometry_.fx_px,
+                                (s.pixel.y() - geometry_.cv_px) / geometry_.fy_px, 1.0);
+      s.point = ray.normalized() * p_pred.norm();
+      s.fallbacks.push_back("stereo");
+    }
+  }
+  const double hl = options_.template_sizes_px.front() / 2.0;
+  for (const auto& c : {Eigen::Vector2d(-hl, -hl), Eigen::Vector2d(hl, -hl), Eigen::Vector2d(hl, hl),
+                        Eigen::Vector2d(-hl, hl)}) {
+    s.outline.push_back(warp_.leftCols<2>() * c + warp_.col(2));
+  }
+  if (s.status == TargetStatus::kTracked) {
+    previous_ = pyramid_.front();
+    previous_pixel_ = s.pixel;
+    const int size = std::clamp(2 * static_cast<int>(std::lround(4.5 * s.scale)) + 1, 9,
+                                std::max(9, options_.recent_template_px));
+    previous_mask_ = SurfaceMask(left, right, s.pixel, size / 2,
+                                 geometry_.fx_px * geometry_.baseline_m / std::max(s.point.z(), 1e-3));
+  }
+  state_ = s;
+  return s;
+}
+
+}  // namespace traverse
