@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
 #include <set>
 
 #include "traverse/io/csv.h"
@@ -147,6 +148,34 @@ std::vector<GprTraceStamp> ReadGprTraces(const std::filesystem::path& path) {
     traces.push_back(s);
   }
   return traces;
+}
+
+// dataset.json "target", checked against the cameras and frames read.
+TargetDesignation TargetFromJson(const JsonReader& j, const Dataset& ds) {
+  TargetDesignation t;
+  t.camera = j.String("camera");
+  const DatasetCamera* camera = nullptr;
+  for (const DatasetCamera& c : ds.cameras) {
+    if (c.name == t.camera) camera = &c;
+  }
+  if (!camera) j.Fail("camera", "the name of a camera in 'cameras', got '" + t.camera + "'");
+  t.frame = j.Int("frame");
+  bool frame_exists = false;
+  for (const Frame& f : ds.frames) frame_exists = frame_exists || f.index == t.frame;
+  if (!frame_exists) j.Fail("frame", fmt::format("the index of a frame in frames.csv, got {}", t.frame));
+  const nlohmann::json& px = j["pixel"].json();
+  if (!px.is_array() || px.size() != 2 || !px[0].is_number() || !px[1].is_number() ||
+      !std::isfinite(px[0].get<double>()) || !std::isfinite(px[1].get<double>())) {
+    j.Fail("pixel", "two finite numbers [u, v] [px], got " + px.dump());
+  }
+  t.pixel = Eigen::Vector2d(px[0].get<double>(), px[1].get<double>());
+  const double w = camera->intrinsics.width(), h = camera->intrinsics.height();
+  if (!(t.pixel.x() >= -0.5 && t.pixel.x() <= w - 0.5 && t.pixel.y() >= -0.5 && t.pixel.y() <= h - 0.5)) {
+    j.Fail("pixel", fmt::format("a pixel [u, v] inside the {}x{} image of {}, [-0.5, {}] x [-0.5, {}], got [{}, {}]",
+                                camera->intrinsics.width(), camera->intrinsics.height(), t.camera, w - 0.5, h - 0.5,
+                                t.pixel.x(), t.pixel.y()));
+  }
+  return t;
 }
 
 std::string FormatFrames(const std::vector<Frame>& frames, bool mast) {
@@ -313,6 +342,7 @@ Dataset ReadNativeDataset(const std::filesystem::path& dir) {
       ds.orbital.push_back(v.get<std::string>());
     }
   }
+  if (const auto t = root.Optional("target")) ds.target = TargetFromJson(*t, ds);
   if (root.Has("metadata")) ds.metadata = root["metadata"].json();
   return ds;
 }
@@ -371,6 +401,11 @@ void WriteDataset(const Dataset& ds, const std::filesystem::path& dir) {
     WriteTumTrajectory(dir / "groundtruth.tum", *ds.groundtruth);
   }
   if (!ds.orbital.empty()) j["orbital"] = ds.orbital;
+  if (ds.target) {
+    j["target"] = {{"camera", ds.target->camera},
+                   {"frame", ds.target->frame},
+                   {"pixel", {ds.target->pixel.x(), ds.target->pixel.y()}}};
+  }
   if (!ds.metadata.empty()) j["metadata"] = ds.metadata;
   // The manifest last: a dataset folder without it is visibly incomplete.
   WriteJsonFile(dir / "dataset.json", j);

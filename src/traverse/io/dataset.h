@@ -99,6 +99,15 @@ struct GprTraceStamp {
   double t = 0.0;
 };
 
+// A target an operator designated: the pixel (fractional, the centre of the
+// top-left pixel at (0, 0)) in the image of `camera` at the frame whose
+// index is `frame` (dataset.json "target").
+struct TargetDesignation {
+  std::string camera;
+  int64_t frame = 0;
+  Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
+};
+
 struct Dataset {
   std::filesystem::path root;
   std::string name;
@@ -118,6 +127,7 @@ struct Dataset {
   std::optional<MastConfig> mast;         // when any camera is on_mast
   std::optional<Trajectory> groundtruth;  // world_from_rover
   std::vector<std::string> orbital;       // raster paths relative to root
+  std::optional<TargetDesignation> target;             // e.g. the rock a target approach drives to
   nlohmann::json metadata = nlohmann::json::object();  // free-form (scenario, seed, truth files)
 
   // The camera called `name`; throws Error if there is none.

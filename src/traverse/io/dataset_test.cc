@@ -36,6 +36,7 @@ Dataset MakeDataset() {
   ds.groundtruth = gt;
   ds.orbital = {"orbital/ori.tif"};
   ds.metadata = {{"scenario", "unit"}, {"seed", 7}};
+  ds.target = TargetDesignation{"left", 3, Eigen::Vector2d(412.0625, 87.3)};
   return ds;
 }
 
@@ -68,6 +69,10 @@ TEST(Dataset, WriteReadRoundTrip) {
   ASSERT_TRUE(back.groundtruth.has_value());
   EXPECT_EQ(back.groundtruth->size(), 5u);
   EXPECT_EQ(back.orbital, ds.orbital);
+  ASSERT_TRUE(back.target.has_value());
+  EXPECT_EQ(back.target->camera, "left");
+  EXPECT_EQ(back.target->frame, 3);
+  EXPECT_EQ(back.target->pixel, ds.target->pixel);  // written to the last bit
   EXPECT_EQ(back.metadata, ds.metadata);
   // No temporary files are left behind.
   for (const auto& e : std::filesystem::recursive_directory_iterator(dir.path())) {
@@ -137,6 +142,57 @@ TEST_F(DatasetErrors, MissingOrWrongManifestFields) {
   j["stereo"]["right"] = "nope";
   Write(j);
   EXPECT_NE(ErrorOf().find("stereo.left/right"), std::string::npos) << ErrorOf();
+}
+
+// A designated target names an existing camera and frame and a pixel
+// inside that camera's image, edges included.
+TEST_F(DatasetErrors, BadTargetDesignation) {
+  nlohmann::json j = Manifest();
+  j["target"]["pixel"] = {-0.5, 479.5};  // the image's outer corner is inside
+  Write(j);
+  EXPECT_EQ(ReadDataset(dir_.path()).target->pixel, Eigen::Vector2d(-0.5, 479.5));
+  j["target"]["pixel"] = {639.5001, 10.0};
+  Write(j);
+  EXPECT_NE(ErrorOf().find("dataset.json: target.pixel: expected a pixel [u, v] inside the 640x480 image of left, "
+                           "[-0.5, 639.5] x [-0.5, 479.5], got [639.5001, 10]"),
+            std::string::npos)
+      << ErrorOf();
+  j["target"]["pixel"] = {10.0, -0.75};
+  Write(j);
+  EXPECT_NE(ErrorOf().find("dataset.json: target.pixel: expected a pixel [u, v] inside"), std::string::npos)
+      << ErrorOf();
+  j["target"]["pixel"] = {10.0};
+  Write(j);
+  EXPECT_NE(ErrorOf().find("dataset.json: target.pixel: expected two finite numbers [u, v] [px], got [10.0]"),
+            std::string::npos)
+      << ErrorOf();
+  j["target"]["pixel"] = {10.0, nullptr};  // what a NaN becomes in JSON
+  Write(j);
+  EXPECT_NE(ErrorOf().find("dataset.json: target.pixel: expected two finite numbers"), std::string::npos) << ErrorOf();
+  j = Manifest();
+  j["target"]["camera"] = "mast_left";
+  Write(j);
+  EXPECT_NE(ErrorOf().find("dataset.json: target.camera: expected the name of a camera in 'cameras', got 'mast_left'"),
+            std::string::npos)
+      << ErrorOf();
+  j = Manifest();
+  j["target"]["frame"] = 5;
+  Write(j);
+  EXPECT_NE(ErrorOf().find("dataset.json: target.frame: expected the index of a frame in frames.csv, got 5"),
+            std::string::npos)
+      << ErrorOf();
+  j["target"]["frame"] = 1.5;
+  Write(j);
+  EXPECT_NE(ErrorOf().find("dataset.json: target.frame: expected an integer"), std::string::npos) << ErrorOf();
+  j = Manifest();
+  j["target"].erase("camera");
+  Write(j);
+  EXPECT_NE(ErrorOf().find("dataset.json: target.camera: expected"), std::string::npos) << ErrorOf();
+  // No target: none read.
+  j = Manifest();
+  j.erase("target");
+  Write(j);
+  EXPECT_FALSE(ReadDataset(dir_.path()).target.has_value());
 }
 
 TEST_F(DatasetErrors, ZeroBaselineIsRejected) {
