@@ -162,6 +162,14 @@ void ScenarioOverrides::Check() const {
   ParseResolution(resolution, &width, &height);
 }
 
+void OnboardEstimateOptions::Check() const {
+  if (!(std::isfinite(heading_noise_rad_per_step) && heading_noise_rad_per_step >= 0.0 &&
+        heading_noise_rad_per_step <= 0.1)) {
+    throw OptionError("OnboardEstimateOptions", "heading_noise_rad_per_step",
+                      "a heading error in [0, 0.1] rad per step");
+  }
+}
+
 void Scenario::Check() const {
   if (cameras.empty()) throw Error("scenario " + name, "cameras", "at least one camera");
   if (!(frame_spacing_m > 0) && !(frame_rate_hz > 0) && !mast_target_rock) {
@@ -182,6 +190,13 @@ void Scenario::Check() const {
     gpr.Check();
   }
   if (with_orbital) orbital.Check();
+  if (mast_target_rock) {
+    if (!mast) throw Error("scenario " + name, "mast", "a mast to aim at the target rock");
+    if (*mast_target_rock >= placed_rocks.size()) {
+      throw Error("scenario " + name, "mast_target_rock", "the index of a placed rock");
+    }
+    onboard.Check();
+  }
 }
 
 std::vector<std::string> ScenarioNames() {
@@ -288,7 +303,9 @@ Scenario MakeScenario(const std::string& name, const ScenarioOverrides& o) {
     }
   } else if (name == "target-approach") {
     s = AnalogueBase(name, o);
-    s.description = "a rock designated 10 m ahead on rough terrain; 25 cm steps, heading changes up to 10 deg";
+    s.description =
+        "a rock designated 10 m ahead on rough terrain; 25 cm steps, heading changes up to 10 deg; the mast aimed "
+        "from the rover's dead-reckoned pose";
     s.terrain.rock_cover_fraction = 0.10;
     s.terrain.hummock_amplitude_m = 0.05;
     const Eigen::Vector2d target(10.0, 0.8);
@@ -324,6 +341,7 @@ Scenario MakeScenario(const std::string& name, const ScenarioOverrides& o) {
     s.stereo = StereoPairing{"mast_left", "mast_right"};
     s.frame_spacing_m = 0.0;  // a frame at every stop
     s.mast_target_rock = 0;
+    s.onboard.seed = o.seed + 707;
     s.with_gpr = false;
     s.with_orbital = false;
   } else {

@@ -15,10 +15,12 @@
 //   flat-straight          4 m straight on flat paved ground, side camera, a frame every 1.5 cm
 //   flat-arc               a 90° arc of 2.5 m radius on flat ground, side camera, every 1.5 cm
 //   target-approach        a rock designated 10 m ahead, rough terrain, 25 cm steps,
-//                          heading changes up to 10°, mast cameras pointed at the target
+//                          heading changes up to 10°, mast cameras aimed at the target
+//                          from the rover's dead-reckoned estimate
 #pragma once
 
 #include <limits>
+#include <numbers>
 #include <optional>
 #include <string>
 #include <vector>
@@ -84,6 +86,27 @@ inline const EnumNames<TerrainRelief> kTerrainReliefNames = {{"gentle", TerrainR
 inline const EnumNames<RockField> kRockFieldNames = {{"pebbles", RockField::kPebbles},
                                                      {"boulders", RockField::kBoulders}};
 
+// The rover's onboard estimate of its own pose, from which a mast-target
+// scenario aims the mast head at the designated point (simulate.h,
+// OnboardEstimate): the truth at the first frame (designation), then dead
+// reckoning from frame to frame. Each step is the true relative motion with
+// its translation scaled by the over-estimate the wheels make of it under
+// slip (commanded wheel travel / actual ground travel over the step, the
+// quantity wheels.csv integrates), and with a seeded heading error turning
+// the estimate about the site vertical, as a gyro's would. Pitch and roll
+// stay the truth (the IMU sees gravity).
+struct OnboardEstimateOptions {
+  // Standard deviation of the heading error added at each step [rad], >= 0
+  // (independent per step, so the heading error is a random walk). 0.1° a
+  // step: the gyro's angle random walk over a ~12 s step (0.03°) plus what
+  // is left of its bias after it is re-estimated at every stop and a 0.5 %
+  // scale-factor error on turns of up to 10°.
+  double heading_noise_rad_per_step = 0.1 * std::numbers::pi / 180.0;
+  uint64_t seed = 0;
+  // Throws OptionError("OnboardEstimateOptions", field, expectation).
+  void Check() const;
+};
+
 struct Scenario {
   std::string name;
   std::string description;
@@ -97,9 +120,12 @@ struct Scenario {
   std::vector<CameraSpec> cameras;
   std::optional<StereoPairing> stereo;
   std::optional<MastConfig> mast;
-  // The mast head points at the top of placed_rocks[i] in every frame
-  // (target-approach), and frames are taken at every stop of the rover.
+  // The top of placed_rocks[i] is designated in the first frame and the mast
+  // head is aimed at it in every frame from the rover's onboard estimate of
+  // its pose (target-approach; the target drifts off the image centre as
+  // that estimate drifts), and frames are taken at every stop of the rover.
   std::optional<size_t> mast_target_rock;
+  OnboardEstimateOptions onboard;
   // Frames every `frame_spacing_m` of travel, or at `frame_rate_hz` when > 0.
   double frame_spacing_m = 0.18;
   double frame_rate_hz = 0.0;

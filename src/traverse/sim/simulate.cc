@@ -8,6 +8,7 @@
 #include <limits>
 #include <numbers>
 #include <opencv2/imgcodecs.hpp>
+#include <optional>
 
 #include "traverse/geometry/rigid3.h"
 #include "traverse/io/json_file.h"
@@ -66,6 +67,29 @@ std::pair<double, double> Illumination(const Scenario& s, int64_t frame) {
   return {gain, offset};
 }
 
+// The camera the target is designated in and measured against: the left
+// camera of a mast stereo pair, else the first mast camera.
+size_t DesignationCamera(const Scenario& s) {
+  size_t first = s.cameras.size();
+  for (size_t c = 0; c < s.cameras.size(); ++c) {
+    if (!s.cameras[c].on_mast) continue;
+    if (s.stereo && s.cameras[c].name == s.stereo->left) return c;
+    first = std::min(first, c);
+  }
+  TRV_CHECK_LT(first, s.cameras.size()) << "a mast camera";
+  return first;
+}
+
+// Whether nothing of the rendered scene lies in front of a point at z-depth
+// `depth_m` that projects to `pixel`: the ground-truth depth at the nearest
+// pixel is not nearer by more than 1 % of the depth + 5 mm (sky: nothing).
+bool Unoccluded(const cv::Mat& depth, const Eigen::Vector2d& pixel, double depth_m) {
+  const int u = std::clamp(static_cast<int>(std::lround(pixel.x())), 0, depth.cols - 1);
+  const int v = std::clamp(static_cast<int>(std::lround(pixel.y())), 0, depth.rows - 1);
+  const float rendered = depth.at<float>(v, u);
+  return !std::isfinite(rendered) || rendered >= depth_m - (0.01 * depth_m + 0.005);
+}
+
 DatasetCamera ToDatasetCamera(const CameraSpec& c) {
   DatasetCamera d;
   d.name = c.name;
@@ -112,17 +136,30 @@ void SimulateOptions::Check() const {
 }
 
 nlohmann::json SimulationSummary::ToJson() const {
-  return {{"scenario", scenario},       {"seed", seed},
-          {"frames", frames},           {"images", images},
-          {"distance_m", distance_m},   {"duration_s", duration_s},
-          {"imu_samples", imu_samples}, {"wheel_samples", wheel_samples},
-          {"gpr_traces", gpr_traces},   {"orbital", orbital},
-          {"render_ms_per_image", render_ms_per_image}, {"renderer", renderer}, {"seconds", seconds},
-          {"attitude",
-           {{"pitch_deg", {attitude.pitch_min_deg, attitude.pitch_max_deg}},
-            {"roll_deg", {attitude.roll_min_deg, attitude.roll_max_deg}},
-            {"max_step_change_deg", attitude.max_step_change_deg},
-            {"max_step_tilt_change_deg", attitude.max_step_tilt_change_deg}}}};
+  nlohmann::json j = {{"scenario", scenario},
+                      {"seed", seed},
+                      {"frames", frames},
+                      {"images", images},
+                      {"distance_m", distance_m},
+                      {"duration_s", duration_s},
+                      {"imu_samples", imu_samples},
+                      {"wheel_samples", wheel_samples},
+                      {"gpr_traces", gpr_traces},
+                      {"orbital", orbital},
+                      {"render_ms_per_image", render_ms_per_image},
+                      {"renderer", renderer},
+                      {"seconds", seconds},
+                      {"attitude",
+                       {{"pitch_deg", {attitude.pitch_min_deg, attitude.pitch_max_deg}},
+                        {"roll_deg", {attitude.roll_min_deg, attitude.roll_max_deg}},
+                        {"max_step_change_deg", attitude.max_step_change_deg},
+                        {"max_step_tilt_change_deg", attitude.max_step_tilt_change_deg}}}};
+  if (mast_target) {
+    j["target"] = {{"max_offset_from_centre_px", target_max_offset_px},
+                   {"frames_in_view", target_frames_in_view},
+                   {"onboard_final_position_error_m", onboard_final_position_error_m}};
+  }
+  return j;
 }
 
 AttitudeRange MeasureAttitude(const Trajectory& site_from_rover) {
@@ -164,14 +201,52 @@ SimulatedWorld::SimulatedWorld(const Scenario& scenario) : scenario_(scenario) {
   if (g.frame_times.size() < 2) throw Error("scenario " + scenario_.name, "frames", "at least two frames");
   g.site_from_rover = motion_->SampleTrajectory(g.frame_times);
   g.site_from_world = g.site_from_rover.front().pose;
-  for (const StampedPose& p : g.site_from_rover) {
+  // The target is designated at the first frame and the head aimed at it
+  // from where the rover believes it is (Scenario::Check: a mast exists).
+  if (scenario_.mast_target_rock) {
+    g.target_in_site = surface_->RockTop(*scenario_.mast_target_rock);
+    g.onboard_site_from_rover = OnboardEstimate(*motion_, g.site_from_rover, scenario_.onboard);
+  }
+  for (size_t i = 0; i < g.site_from_rover.size(); ++i) {
     double az = 0.0, el = 0.0;
-    if (scenario_.mast && scenario_.mast_target_rock) {
-      std::tie(az, el) = PointMast(p.pose, surface_->RockTop(*scenario_.mast_target_rock));
+    if (g.target_in_site) {
+      std::tie(az, el) = PointMast(g.onboard_site_from_rover[i].pose, *g.target_in_site);
+      const auto [true_az, true_el] = PointMast(g.site_from_rover[i].pose, *g.target_in_site);
+      g.true_mast_azimuth_rad.push_back(true_az);
+      g.true_mast_elevation_rad.push_back(true_el);
     }
     g.mast_azimuth_rad.push_back(az);
     g.mast_elevation_rad.push_back(el);
   }
+}
+
+Trajectory OnboardEstimate(const Motion& motion, const Trajectory& site_from_rover,
+                           const OnboardEstimateOptions& options) {
+  options.Check();
+  Trajectory out;
+  if (site_from_rover.empty()) return out;
+  Rng heading_noise(StreamSeed(options.seed, 0));
+  double heading_error = 0.0;
+  Eigen::Vector3d position = site_from_rover.front().pose.translation;
+  out.Add(site_from_rover.front().t, site_from_rover.front().pose);
+  for (size_t i = 1; i < site_from_rover.size(); ++i) {
+    const StampedPose& a = site_from_rover[i - 1];
+    const StampedPose& b = site_from_rover[i];
+    // The wheels' over-estimate of this step's travel: the wheel travel
+    // wheels.csv integrates over the ground travel.
+    const double travel = motion.DistanceTravelled(b.t) - motion.DistanceTravelled(a.t);
+    const double scale =
+        travel > 1e-12 ? motion.WheelTravelBetween(a.t, b.t, /*with_slip=*/true).forward_m / travel : 1.0;
+    // A heading error for every step the rover moved in (drawn for every
+    // step, so the sequence depends only on the seed).
+    const double n = heading_noise.Normal();
+    const bool moved = travel > 1e-9 || RotationAngle(a.pose.rotation.conjugate() * b.pose.rotation) > 1e-9;
+    if (moved) heading_error += options.heading_noise_rad_per_step * n;
+    const Eigen::Quaterniond yaw(Eigen::AngleAxisd(heading_error, Eigen::Vector3d::UnitZ()));
+    position += yaw * (scale * (b.pose.translation - a.pose.translation));
+    out.Add(b.t, Rigid3d((yaw * b.pose.rotation).normalized(), position));
+  }
+  return out;
 }
 
 std::pair<double, double> SimulatedWorld::PointMast(const Rigid3d& site_from_rover,
@@ -179,6 +254,15 @@ std::pair<double, double> SimulatedWorld::PointMast(const Rigid3d& site_from_rov
   TRV_CHECK(scenario_.mast.has_value());
   const Eigen::Vector3d t = scenario_.mast->rover_from_mast.Inverse() * (site_from_rover.Inverse() * target_in_site);
   return {std::atan2(t.y(), t.x()), std::atan2(t.z(), std::hypot(t.x(), t.y()))};
+}
+
+Eigen::Vector3d SimulatedWorld::TargetInCamera(const CameraSpec& camera, size_t frame) const {
+  TRV_CHECK(geometry_.target_in_site.has_value());
+  TRV_CHECK_LT(frame, geometry_.site_from_rover.size());
+  const Rigid3d site_from_camera =
+      SiteFromCamera(camera, geometry_.site_from_rover[frame].pose, geometry_.mast_azimuth_rad[frame],
+                     geometry_.mast_elevation_rad[frame]);
+  return site_from_camera.Inverse() * *geometry_.target_in_site;
 }
 
 Rigid3d SimulatedWorld::SiteFromCamera(const CameraSpec& camera, const Rigid3d& site_from_rover, double azimuth_rad,
@@ -243,6 +327,11 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
   double render_seconds = 0.0;
   int images = 0;
   std::string truth_frames = "index,t,distance_m,slip,illumination_gain,illumination_offset_dn\n";
+  // Where the designated point really is in every mast image.
+  const bool mast_target = geo.target_in_site.has_value();
+  const size_t designation_camera = mast_target ? DesignationCamera(s) : 0;
+  std::string truth_target = "index,camera,u,v,depth_m,in_view,visible,true_azimuth_rad,true_elevation_rad\n";
+  SimulationSummary summary;
   for (size_t i = 0; i < n_frames; ++i) {
     if (baked) {
       baked->Trim(options.bake_cache_mb << 20);
@@ -282,6 +371,25 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
       if (options.write_depth) {
         WriteImage(out_dir / "truth" / "depth" / cam.name / fmt::format("{:06d}.tiff", i), img.depth);
       }
+      if (mast_target && cam.on_mast) {
+        const Eigen::Vector3d p = world.TargetInCamera(cam, i);
+        const std::optional<Eigen::Vector2d> px = cam.intrinsics.Project(p);
+        const bool in_view = px && cam.intrinsics.InImage(*px);
+        const bool visible = in_view && Unoccluded(img.depth, *px, p.z());
+        const Eigen::Vector2d uv = px.value_or(Eigen::Vector2d::Constant(std::numeric_limits<double>::quiet_NaN()));
+        truth_target +=
+            fmt::format("{},{},{:.6f},{:.6f},{:.6f},{:d},{:d},{:.17g},{:.17g}\n", i, cam.name, uv.x(), uv.y(), p.z(),
+                        in_view, visible, geo.true_mast_azimuth_rad[i], geo.true_mast_elevation_rad[i]);
+        if (c == designation_camera) {
+          if (px) {
+            const Eigen::Vector2d centre(0.5 * (cam.intrinsics.width() - 1), 0.5 * (cam.intrinsics.height() - 1));
+            summary.target_max_offset_px = std::max(summary.target_max_offset_px, (*px - centre).norm());
+          }
+          summary.target_frames_in_view += in_view ? 1 : 0;
+          // Designated where the first image shows it.
+          if (i == 0 && in_view) ds.target = TargetDesignation{cam.name, frame.index, *px};
+        }
+      }
       const std::string rel = cam.name + "/" + file;
       if (s.stereo && cam.name == s.stereo->right) {
         frame.right = rel;
@@ -296,6 +404,7 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
   }
   progress.Finish();
   WriteFileAtomic(out_dir / "truth" / "frames.csv", truth_frames);
+  if (mast_target) WriteFileAtomic(out_dir / "truth" / "target.csv", truth_target);
 
   // Ground truth in F0 at the frame times and on a 10 Hz grid in between
   // (poses at any other time: Motion, or interpolation of this file).
@@ -322,7 +431,6 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
   ds.wheels = wheels.config;
   ds.wheel_samples = wheels.samples;
 
-  SimulationSummary summary;
   if (s.with_gpr) {
     // Trigger along a dense sampling of the motion (100 Hz).
     const Trajectory dense = motion.SampleTrajectory(motion.TimesAtRate(100.0));
@@ -357,10 +465,14 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
   if (s.with_gpr) ds.metadata["truth"]["gpr"] = "truth/gpr_truth.json";
   if (s.with_orbital) ds.metadata["truth"]["orbital"] = "orbital/misregistration.json";
   if (options.write_depth) ds.metadata["truth"]["depth"] = "truth/depth/<camera>/NNNNNN.tiff";
-  if (s.mast_target_rock) {
-    const Eigen::Vector3d top = world.placed_rock_surface().RockTop(*s.mast_target_rock);
+  if (mast_target) {
+    const Eigen::Vector3d& top = *geo.target_in_site;
     const Eigen::Vector3d in_world = geo.site_from_world.Inverse() * top;
     ds.metadata["target"] = {{"site", {top.x(), top.y(), top.z()}}, {"world", {in_world.x(), in_world.y(), in_world.z()}}};
+    ds.metadata["truth"]["target"] = "truth/target.csv";
+    summary.mast_target = true;
+    summary.onboard_final_position_error_m =
+        (geo.onboard_site_from_rover.back().pose.translation - geo.site_from_rover.back().pose.translation).norm();
   }
   summary.scenario = s.name;
   summary.seed = s.seed;

@@ -1,7 +1,8 @@
 // Turns a Scenario into a dataset folder (DESIGN.md "Dataset folder") with
 // full ground truth: rendered images, IMU and wheel data, GPR line, orbital
 // products, groundtruth.tum, and truth/ files for what a dataset does not
-// carry (per-frame illumination, reflectors, misregistration).
+// carry (per-frame illumination, reflectors, misregistration, where a
+// designated target really is in every image).
 //
 //   SimulationSummary s = Simulate(MakeScenario("tiny"), "runs/tiny", {});
 //   Dataset ds = ReadDataset("runs/tiny");   // reads back unchanged
@@ -10,6 +11,7 @@
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <utility>
 
 #include "traverse/sim/render.h"
@@ -67,6 +69,15 @@ struct SimulationSummary {
   double render_ms_per_image = 0.0;
   std::string renderer;  // "baked" or "exact"
   AttitudeRange attitude;  // over the frames
+  // Mast-target scenarios: how far the designated point's true projection
+  // strays from the first mast camera's image centre over the frames
+  // (frames with the point in front of the camera) [px], in how many
+  // frames it projects inside that image, and the onboard estimate's
+  // position error at the last frame [m].
+  bool mast_target = false;
+  double target_max_offset_px = 0.0;
+  int target_frames_in_view = 0;
+  double onboard_final_position_error_m = 0.0;
   double seconds = 0.0;
   nlohmann::json ToJson() const;
 };
@@ -76,10 +87,37 @@ struct SimulationSummary {
 struct ScenarioGeometry {
   std::vector<double> frame_times;
   Trajectory site_from_rover;           // at frame_times
-  std::vector<double> mast_azimuth_rad;  // per frame (0 without a mast)
+  // The commanded mast angles per frame (frames.csv; 0 without a mast). A
+  // mast-target scenario aims the head at target_in_site from
+  // onboard_site_from_rover, not from the truth.
+  std::vector<double> mast_azimuth_rad;
   std::vector<double> mast_elevation_rad;
   Rigid3d site_from_world;              // the rover at the first frame: F0
+  // Mast-target scenarios only (else empty / nullopt): the designated point
+  // (the target rock's top, known in the rover frame at frame 0), the
+  // rover's onboard estimate of its pose at frame_times (OnboardEstimate),
+  // and the angles that would have centred the point on the head's
+  // boresight from the true pose.
+  std::optional<Eigen::Vector3d> target_in_site;
+  Trajectory onboard_site_from_rover;
+  std::vector<double> true_mast_azimuth_rad;
+  std::vector<double> true_mast_elevation_rad;
 };
+
+// The rover's onboard estimate of its pose at the frames of `site_from_rover`
+// (the truth at motion's times), as OnboardEstimateOptions describes: with
+// p_i, R_i the true position and attitude at frame i, k_i the wheels'
+// over-estimate of step i (Motion::WheelTravelBetween forward travel with
+// slip over that without, 1 / (1 − s) for a constant slip s; 1 for a step
+// without travel) and n_i ~ N(0, σ²) drawn in frame order from the seed
+// (n_i = 0 for a step in which the rover did not move, e.g. two frames in
+// one dwell),
+//   ψ_0 = 0,  ψ_i = ψ_{i−1} + n_i,
+//   p̂_0 = p_0,  p̂_i = p̂_{i−1} + Rz(ψ_i) k_i (p_i − p_{i−1}),
+//   R̂_i = Rz(ψ_i) R_i,
+// Rz a rotation about the site vertical (so pitch and roll are the truth's).
+Trajectory OnboardEstimate(const Motion& motion, const Trajectory& site_from_rover,
+                           const OnboardEstimateOptions& options);
 
 // The scene a scenario describes, built once: terrain (with placed rocks),
 // the rover's motion, the frame times and camera poses. Simulate() renders
@@ -99,6 +137,9 @@ class SimulatedWorld {
   // The camera in the site frame for a rover pose and mast angles.
   Rigid3d SiteFromCamera(const CameraSpec& camera, const Rigid3d& site_from_rover, double azimuth_rad,
                          double elevation_rad) const;
+  // The designated point in `camera`'s frame at frame `frame`: the true pose
+  // and the commanded mast angles (mast-target scenarios; checked).
+  Eigen::Vector3d TargetInCamera(const CameraSpec& camera, size_t frame) const;
 
  private:
   Scenario scenario_;

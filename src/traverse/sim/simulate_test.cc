@@ -3,15 +3,17 @@
 // poses see, and whose bytes depend only on the seed.
 #include "traverse/sim/simulate.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <fstream>
-
+#include <limits>
 #include <map>
 #include <numbers>
 #include <opencv2/imgcodecs.hpp>
 
 #include "test_support.h"
+#include "traverse/io/csv.h"
 #include "traverse/io/dataset.h"
 #include "traverse/io/gpr_dt1.h"
 #include "traverse/io/json_file.h"
@@ -338,25 +340,198 @@ TEST(Scenarios, CamerasAreMountedAsSpecified) {
   EXPECT_NEAR(2 * std::atan(320.0 / side.intrinsics.fx()) * 180 / std::numbers::pi, 43.0, 1e-9);
 }
 
-TEST(Scenarios, TargetApproachPointsTheMastAtTheTarget) {
-  ScenarioOverrides o;
-  const Scenario s = MakeScenario("target-approach", o);
+// The pose the rover believes it has: the truth at designation, then each
+// step's true motion with its travel over-estimated as the slipping wheels
+// see it and a heading error; pitch and roll stay the truth's.
+TEST(Scenarios, TargetApproachAimsTheMastFromTheOnboardEstimate) {
+  const Scenario s = MakeScenario("target-approach", {});
   const SimulatedWorld world(s);
   const ScenarioGeometry& g = world.geometry();
-  ASSERT_GT(g.frame_times.size(), 20u);
+  const size_t n = g.frame_times.size();
+  ASSERT_GT(n, 20u);
+  ASSERT_TRUE(g.target_in_site.has_value());
   const Eigen::Vector3d target = world.placed_rock_surface().RockTop(0);
+  EXPECT_EQ(*g.target_in_site, target);
   // The first frame is about 10 m from the target, the last within the standoff.
   EXPECT_NEAR((g.site_from_rover.front().pose.translation - target).head<2>().norm(), 10.0, 0.5);
   EXPECT_LT((g.site_from_rover.back().pose.translation - target).head<2>().norm(), 1.3);
+  ASSERT_EQ(g.onboard_site_from_rover.size(), n);
+  ASSERT_EQ(g.true_mast_azimuth_rad.size(), n);
+  // Designation: the estimate is the truth, the head points exactly at the target.
+  EXPECT_EQ(g.onboard_site_from_rover[0].pose.translation, g.site_from_rover[0].pose.translation);
+  EXPECT_EQ(g.mast_azimuth_rad[0], g.true_mast_azimuth_rad[0]);
+  EXPECT_EQ(g.mast_elevation_rad[0], g.true_mast_elevation_rad[0]);
   const CameraSpec& narrow = s.cameras[2];
-  for (size_t i = 0; i < g.frame_times.size(); i += 5) {
-    const Rigid3d site_from_camera =
-        world.SiteFromCamera(narrow, g.site_from_rover[i].pose, g.mast_azimuth_rad[i], g.mast_elevation_rad[i]);
-    const auto px = narrow.intrinsics.Project(site_from_camera.Inverse() * target);
-    ASSERT_TRUE(px.has_value()) << i;
-    // The narrow camera sits on the head's boresight: the target stays at its centre.
-    EXPECT_LT((*px - Eigen::Vector2d(319.5, 239.5)).norm(), 1e-6) << "frame " << i;
+  const Eigen::Vector2d centre(319.5, 239.5);
+  double largest_pointing_error = 0.0;
+  for (size_t i = 0; i < n; ++i) {
+    const Rigid3d& truth = g.site_from_rover[i].pose;
+    const Rigid3d& onboard = g.onboard_site_from_rover[i].pose;
+    EXPECT_EQ(g.onboard_site_from_rover[i].t, g.frame_times[i]);
+    // The true-pointing angles centre the target in the narrow camera (on the head's boresight).
+    const auto exact = narrow.intrinsics.Project(
+        world.SiteFromCamera(narrow, truth, g.true_mast_azimuth_rad[i], g.true_mast_elevation_rad[i]).Inverse() *
+        target);
+    ASSERT_TRUE(exact.has_value()) << i;
+    EXPECT_LT((*exact - centre).norm(), 1e-6) << "frame " << i;
+    // The commanded angles are those that centre it from the estimate.
+    const auto [az, el] = world.PointMast(onboard, target);
+    EXPECT_NEAR(g.mast_azimuth_rad[i], az, 1e-15);
+    EXPECT_NEAR(g.mast_elevation_rad[i], el, 1e-15);
+    // Pitch and roll of the estimate are the truth's (its body z row).
+    EXPECT_LT((onboard.RotationMatrix().row(2) - truth.RotationMatrix().row(2)).norm(), 1e-12) << "frame " << i;
+    const auto aimed = narrow.intrinsics.Project(world.TargetInCamera(narrow, i));
+    ASSERT_TRUE(aimed.has_value()) << i;
+    // The 45° left camera keeps it in view all the way (docs/simulate.md: every seed 1-20 does).
+    const auto left = s.cameras[0].intrinsics.Project(world.TargetInCamera(s.cameras[0], i));
+    EXPECT_TRUE(left && s.cameras[0].intrinsics.InImage(*left)) << "frame " << i;
+    if (i >= 4) EXPECT_GT((*aimed - centre).norm(), 0.1) << "frame " << i;  // never exactly centred again
+    largest_pointing_error =
+        std::max(largest_pointing_error, std::hypot(g.mast_azimuth_rad[i] - g.true_mast_azimuth_rad[i],
+                                                    g.mast_elevation_rad[i] - g.true_mast_elevation_rad[i]));
   }
+  std::printf("seed 1: final onboard position error %.3f m, largest pointing error %.2f deg\n",
+              (g.onboard_site_from_rover.back().pose.translation - g.site_from_rover.back().pose.translation).norm(),
+              largest_pointing_error * 180 / std::numbers::pi);
+  EXPECT_GT(largest_pointing_error, 0.5 * std::numbers::pi / 180);
+}
+
+// Without heading noise the estimate's error is the wheels' over-estimate of
+// travel alone: the path excess equals the slip integrated over the drive,
+// ∫ s / (1 − s) dd, and the rover believes itself nearer the target than it
+// is, so the head looks too low and the target sits above the image centre.
+TEST(Scenarios, TargetApproachPointingErrorIsTheSlip) {
+  Scenario s = MakeScenario("target-approach", {});
+  s.onboard.heading_noise_rad_per_step = 0.0;
+  const SimulatedWorld world(s);
+  const ScenarioGeometry& g = world.geometry();
+  const Motion& motion = world.motion();
+  const size_t n = g.frame_times.size();
+  double excess = 0.0, slip_integral = 0.0;
+  for (size_t i = 1; i < n; ++i) {
+    const Eigen::Vector3d step = g.site_from_rover[i].pose.translation - g.site_from_rover[i - 1].pose.translation;
+    const Eigen::Vector3d believed =
+        g.onboard_site_from_rover[i].pose.translation - g.onboard_site_from_rover[i - 1].pose.translation;
+    // Along the true step, never shorter: slip only adds wheel travel.
+    EXPECT_LT((believed.normalized() - step.normalized()).norm() * step.norm(), 1e-9) << "step " << i;
+    EXPECT_GE(believed.norm(), step.norm() - 1e-12) << "step " << i;
+    excess += believed.norm() - step.norm();
+    // The slip along the drive, sampled every 5 cm of travel.
+    const double d0 = motion.DistanceTravelled(g.frame_times[i - 1]), d1 = motion.DistanceTravelled(g.frame_times[i]);
+    const int samples = static_cast<int>(std::ceil((d1 - d0) / 0.05));
+    for (int k = 0; k < samples; ++k) {
+      const double slip = motion.Slip(motion.TimeAtDistance(d0 + (k + 0.5) * (d1 - d0) / samples));
+      slip_integral += slip / (1.0 - slip) * (d1 - d0) / samples;
+    }
+  }
+  const double error =
+      (g.onboard_site_from_rover.back().pose.translation - g.site_from_rover.back().pose.translation).norm();
+  std::printf("no heading noise: path excess %.4f m, slip integral %.4f m, final position error %.4f m\n", excess,
+              slip_integral, error);
+  EXPECT_GT(slip_integral, 0.02 * 9.0);                      // at least the 2 % base slip over ~9 m
+  EXPECT_NEAR(excess, slip_integral, 0.02 * slip_integral);  // chord vs arc of the steps on rough ground
+  EXPECT_GT(error, 0.8 * excess);                            // the steps head much the same way
+  // Near the target the head looks too low: the target is above the centre of the narrow image.
+  const CameraSpec& narrow = s.cameras[2];
+  for (size_t i = n - 5; i < n; ++i) {
+    const auto px = narrow.intrinsics.Project(world.TargetInCamera(narrow, i));
+    ASSERT_TRUE(px.has_value());
+    EXPECT_LT(px->y(), 239.5 - 5.0) << "frame " << i;
+    EXPECT_GT(g.true_mast_elevation_rad[i], g.mast_elevation_rad[i]) << "frame " << i;
+  }
+  // The same seed gives the same estimate; another, another heading error.
+  Scenario noisy = s;
+  noisy.onboard.heading_noise_rad_per_step = 0.1 * std::numbers::pi / 180;
+  const Trajectory a = OnboardEstimate(motion, g.site_from_rover, noisy.onboard);
+  const Trajectory b = OnboardEstimate(motion, g.site_from_rover, noisy.onboard);
+  EXPECT_EQ(a.back().pose.translation, b.back().pose.translation);
+  noisy.onboard.seed += 1;
+  const Trajectory c = OnboardEstimate(motion, g.site_from_rover, noisy.onboard);
+  EXPECT_GT((a.back().pose.translation - c.back().pose.translation).norm(), 1e-4);
+  noisy.onboard.heading_noise_rad_per_step = -1.0;
+  EXPECT_EQ(testing::OptionErrorField([&] { noisy.Check(); }), "OnboardEstimateOptions.heading_noise_rad_per_step");
+}
+
+// The start of target-approach at 160x120, its path cut after the first
+// step (so the sensors are simulated for seconds, not the whole approach):
+// the frame at the start, one in the start dwell, one after the first turn
+// and one after the first 25 cm step. truth/target.csv locates the
+// designated point where the dataset's own geometry puts it, the rendered
+// ground-truth depth sees it there, and the designation in dataset.json is
+// its projection in the first left image.
+TEST(TargetApproachSimulation, TruthFileLocatesTheDesignatedPoint) {
+  ScenarioOverrides o;
+  o.resolution = "160x120";
+  Scenario scenario = MakeScenario("target-approach", o);
+  scenario.path = scenario.path.Truncated(0.25);
+  testing::TempDir dir;
+  SimulateOptions options = Quiet(2);
+  options.write_depth = true;
+  Simulate(scenario, dir.path(), options);
+  const Dataset ds = ReadDataset(dir.path());
+  ASSERT_EQ(ds.frames.size(), 4u);
+  ASSERT_TRUE(ds.target.has_value());
+  EXPECT_EQ(ds.target->camera, "mast_left");
+  EXPECT_EQ(ds.target->frame, 0);
+  ASSERT_EQ(ds.metadata["truth"]["target"], "truth/target.csv");
+  const JsonReader metadata(&ds.metadata, "dataset.json", "metadata");
+  const Eigen::Vector3d target_in_world = metadata["target"].Vector3("world");
+  const SimulatedWorld world(scenario);
+  const CsvTable table = ReadCsv(dir / "truth" / "target.csv", {"index", "camera", "u", "v", "depth_m", "in_view",
+                                                                "visible", "true_azimuth_rad", "true_elevation_rad"});
+  ASSERT_EQ(table.num_rows(), 12u);  // every frame, every mast camera
+  double largest_offset = 0.0;
+  for (size_t r = 0; r < table.num_rows(); ++r) {
+    const int64_t index = table.Int(r, "index");
+    const Frame& frame = ds.frames[static_cast<size_t>(index)];
+    const DatasetCamera& cam = ds.Camera(table.String(r, "camera"));
+    const std::string where = cam.name + " frame " + std::to_string(index);
+    const Rigid3d world_from_camera = *ds.groundtruth->Interpolate(frame.t) * ds.RoverFromCamera(cam, frame);
+    const Eigen::Vector3d p = world_from_camera.Inverse() * target_in_world;
+    const auto px = cam.intrinsics.Project(p);
+    ASSERT_TRUE(px.has_value()) << where;
+    const Eigen::Vector2d uv(table.Double(r, "u"), table.Double(r, "v"));
+    EXPECT_LT((uv - *px).norm(), 1e-4) << where;
+    EXPECT_NEAR(table.Double(r, "depth_m"), p.z(), 1e-5) << where;
+    EXPECT_EQ(table.Int(r, "in_view"), 1) << where;
+    EXPECT_EQ(table.Int(r, "visible"), 1) << where;
+    EXPECT_EQ(table.Double(r, "true_azimuth_rad"), world.geometry().true_mast_azimuth_rad[index]) << where;
+    EXPECT_EQ(table.Double(r, "true_elevation_rad"), world.geometry().true_mast_elevation_rad[index]) << where;
+    // The head was commanded where the estimate said (frames.csv): exactly at
+    // designation, off the truth once the rover has moved.
+    const double pointing_error = std::hypot(frame.mast_azimuth_rad - table.Double(r, "true_azimuth_rad"),
+                                             frame.mast_elevation_rad - table.Double(r, "true_elevation_rad"));
+    if (index == 0) EXPECT_LT(pointing_error, 1e-15) << where;
+    if (index >= 2) EXPECT_GT(pointing_error, 1e-4) << where;
+    // Back-projecting the rendered depth around that pixel lands on the
+    // designated point (within the depth tolerance and a pixel footprint).
+    const cv::Mat depth = cv::imread((dir / "truth" / "depth" / cam.name / fmt::format("{:06d}.tiff", index)).string(),
+                                     cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(depth.type(), CV_32FC1) << where;
+    const int u0 = static_cast<int>(std::lround(uv.x())), v0 = static_cast<int>(std::lround(uv.y()));
+    double nearest = std::numeric_limits<double>::infinity();
+    for (int v = v0 - 1; v <= v0 + 1; ++v) {
+      for (int u = u0 - 1; u <= u0 + 1; ++u) {
+        const float z = depth.at<float>(v, u);
+        if (std::isfinite(z))
+          nearest = std::min(nearest, (z * cam.intrinsics.Unproject(Eigen::Vector2d(u, v)) - p).norm());
+      }
+    }
+    const double footprint = p.z() / cam.intrinsics.fx();
+    EXPECT_LT(nearest, 0.01 * p.z() + 0.005 + 1.5 * footprint) << where;
+    if (cam.name == "mast_left") largest_offset = std::max(largest_offset, (uv - Eigen::Vector2d(79.5, 59.5)).norm());
+    if (index == 0 && cam.name == "mast_left") EXPECT_LT((uv - ds.target->pixel).norm(), 1e-6);
+  }
+  const nlohmann::json summary = ParseJson(ReadFileBytes(dir / "truth" / "simulation.json"), "simulation.json");
+  EXPECT_NEAR(summary.at("target").at("max_offset_from_centre_px").get<double>(), largest_offset, 1e-5);
+  EXPECT_EQ(summary.at("target").at("frames_in_view").get<int>(), 4);
+  EXPECT_NEAR(summary.at("target").at("onboard_final_position_error_m").get<double>(),
+              (world.geometry().onboard_site_from_rover.back().pose.translation -
+               world.geometry().site_from_rover.back().pose.translation)
+                  .norm(),
+              1e-12);
+  // After the first step the rover believes it went further than it did.
+  EXPECT_GT(summary.at("target").at("onboard_final_position_error_m").get<double>(), 0.25 * 0.02 * 0.9);
 }
 
 TEST(Scenarios, BadNamesAndOptionsAreErrors) {
