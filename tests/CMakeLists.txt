@@ -7,6 +7,7 @@ add_executable(traverse_e2e_test
   cli_odometry_test.cc
   cli_reliability_test.cc
   cli_simulate_test.cc
+  cli_track_test.cc
   cli_support.cc
   synthetic_drift.cc
 )

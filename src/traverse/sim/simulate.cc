@@ -204,7 +204,10 @@ SimulatedWorld::SimulatedWorld(const Scenario& scenario) : scenario_(scenario) {
   // The target is designated at the first frame and the head aimed at it
   // from where the rover believes it is (Scenario::Check: a mast exists).
   if (scenario_.mast_target_rock) {
-    g.target_in_site = surface_->RockTop(*scenario_.mast_target_rock);
+    // The rock's upper face, a quarter of its height below the top: inside
+    // the rock's image, not on its silhouette.
+    const PlacedRock& rock = surface_->placed_rocks()[*scenario_.mast_target_rock];
+    g.target_in_site = surface_->RockTop(*scenario_.mast_target_rock) - Eigen::Vector3d(0, 0, 0.25 * rock.height_m);
     g.onboard_site_from_rover = OnboardEstimate(*motion_, g.site_from_rover, scenario_.onboard);
   }
   for (size_t i = 0; i < g.site_from_rover.size(); ++i) {
@@ -304,6 +307,8 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
                  : Render(world.surface(), camera, site_from_camera, s.lighting, ro);
   };
   double exposure_dn = 0.0;
+  std::optional<Eigen::Vector3d> designated = geo.target_in_site;
+  std::optional<Eigen::Vector2d> designation_pixel;
   {
     RenderOptions probe = s.render;
     probe.num_threads = options.num_threads;
@@ -312,7 +317,34 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
     const CameraSpec& first = s.cameras.front();
     const Rigid3d site_from_camera =
         world.SiteFromCamera(first, geo.site_from_rover[0].pose, geo.mast_azimuth_rad[0], geo.mast_elevation_rad[0]);
-    exposure_dn = render(first.intrinsics, site_from_camera, probe).exposure_dn;
+    const RenderedImage first_view = render(first.intrinsics, site_from_camera, probe);
+    exposure_dn = first_view.exposure_dn;
+    // The designation: of the pixels around the aimed point's projection in
+    // the first left mast image, the one whose surface point (its
+    // ground-truth depth back-projected) lies nearest the aimed point; and
+    // that surface point: the position on the ground whose texture the
+    // pixel shows, at the surface's exact height (which the renderer's level
+    // of detail approximates to a millimetre or so).
+    if (geo.target_in_site && DesignationCamera(s) == 0) {
+      const std::optional<Eigen::Vector2d> px = first.intrinsics.Project(site_from_camera.Inverse() * *geo.target_in_site);
+      double best = std::numeric_limits<double>::infinity();
+      for (int dv = -2; px && dv <= 2; ++dv) {
+        for (int du = -2; du <= 2; ++du) {
+          const Eigen::Vector2d pixel = px->array().round().matrix() + Eigen::Vector2d(du, dv);
+          if (!first.intrinsics.InImage(pixel)) continue;
+          const double z = first_view.depth.at<float>(static_cast<int>(pixel.y()), static_cast<int>(pixel.x()));
+          if (!std::isfinite(z)) continue;
+          const Eigen::Vector3d ray = first.intrinsics.Unproject(pixel);
+          const Eigen::Vector3d q = site_from_camera * (ray / ray.z() * z);
+          const double d = (q - *geo.target_in_site).norm();
+          if (d < best) {
+            best = d;
+            designated = Eigen::Vector3d(q.x(), q.y(), world.surface().Height(q.x(), q.y()));
+            designation_pixel = pixel;
+          }
+        }
+      }
+    }
   }
 
   for (const CameraSpec& c : s.cameras) std::filesystem::create_directories(out_dir / c.name);
@@ -372,7 +404,10 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
         WriteImage(out_dir / "truth" / "depth" / cam.name / fmt::format("{:06d}.tiff", i), img.depth);
       }
       if (mast_target && cam.on_mast) {
-        const Eigen::Vector3d p = world.TargetInCamera(cam, i);
+        const Eigen::Vector3d p =
+            world.SiteFromCamera(cam, geo.site_from_rover[i].pose, frame.mast_azimuth_rad, frame.mast_elevation_rad)
+                .Inverse() *
+            *designated;
         const std::optional<Eigen::Vector2d> px = cam.intrinsics.Project(p);
         const bool in_view = px && cam.intrinsics.InImage(*px);
         const bool visible = in_view && Unoccluded(img.depth, *px, p.z());
@@ -387,7 +422,7 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
           }
           summary.target_frames_in_view += in_view ? 1 : 0;
           // Designated where the first image shows it.
-          if (i == 0 && in_view) ds.target = TargetDesignation{cam.name, frame.index, *px};
+          if (i == 0 && in_view) ds.target = TargetDesignation{cam.name, frame.index, designation_pixel.value_or(*px)};
         }
       }
       const std::string rel = cam.name + "/" + file;
@@ -466,7 +501,7 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
   if (s.with_orbital) ds.metadata["truth"]["orbital"] = "orbital/misregistration.json";
   if (options.write_depth) ds.metadata["truth"]["depth"] = "truth/depth/<camera>/NNNNNN.tiff";
   if (mast_target) {
-    const Eigen::Vector3d& top = *geo.target_in_site;
+    const Eigen::Vector3d& top = *designated;
     const Eigen::Vector3d in_world = geo.site_from_world.Inverse() * top;
     ds.metadata["target"] = {{"site", {top.x(), top.y(), top.z()}}, {"world", {in_world.x(), in_world.y(), in_world.z()}}};
     ds.metadata["truth"]["target"] = "truth/target.csv";

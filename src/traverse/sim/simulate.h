@@ -93,8 +93,10 @@ struct ScenarioGeometry {
   std::vector<double> mast_azimuth_rad;
   std::vector<double> mast_elevation_rad;
   Rigid3d site_from_world;              // the rover at the first frame: F0
-  // Mast-target scenarios only (else empty / nullopt): the designated point
-  // (the target rock's top, known in the rover frame at frame 0), the
+  // Mast-target scenarios only (else empty / nullopt): the aimed point
+  // (on the target rock's upper face, a quarter of its height below the top,
+  // known in the rover frame at frame 0; Simulate designates the surface
+  // point the first left image shows at its nearest pixel), the
   // rover's onboard estimate of its pose at frame_times (OnboardEstimate),
   // and the angles that would have centred the point on the head's
   // boresight from the true pose.

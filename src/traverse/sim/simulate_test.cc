@@ -350,7 +350,9 @@ TEST(Scenarios, TargetApproachAimsTheMastFromTheOnboardEstimate) {
   const size_t n = g.frame_times.size();
   ASSERT_GT(n, 20u);
   ASSERT_TRUE(g.target_in_site.has_value());
-  const Eigen::Vector3d target = world.placed_rock_surface().RockTop(0);
+  // The aimed point: on the rock's upper face, a quarter of its height below the top.
+  const Eigen::Vector3d target =
+      world.placed_rock_surface().RockTop(0) - Eigen::Vector3d(0, 0, 0.25 * s.placed_rocks[0].height_m);
   EXPECT_EQ(*g.target_in_site, target);
   // The first frame is about 10 m from the target, the last within the standoff.
   EXPECT_NEAR((g.site_from_rover.front().pose.translation - target).head<2>().norm(), 10.0, 0.5);
@@ -385,7 +387,9 @@ TEST(Scenarios, TargetApproachAimsTheMastFromTheOnboardEstimate) {
     // The 45° left camera keeps it in view all the way (docs/simulate.md: every seed 1-20 does).
     const auto left = s.cameras[0].intrinsics.Project(world.TargetInCamera(s.cameras[0], i));
     EXPECT_TRUE(left && s.cameras[0].intrinsics.InImage(*left)) << "frame " << i;
-    if (i >= 4) EXPECT_GT((*aimed - centre).norm(), 0.1) << "frame " << i;  // never exactly centred again
+    if (i >= 4) {
+      EXPECT_GT((*aimed - centre).norm(), 0.1) << "frame " << i;  // never exactly centred again
+    }
     largest_pointing_error =
         std::max(largest_pointing_error, std::hypot(g.mast_azimuth_rad[i] - g.true_mast_azimuth_rad[i],
                                                     g.mast_elevation_rad[i] - g.true_mast_elevation_rad[i]));
@@ -501,8 +505,12 @@ TEST(TargetApproachSimulation, TruthFileLocatesTheDesignatedPoint) {
     // designation, off the truth once the rover has moved.
     const double pointing_error = std::hypot(frame.mast_azimuth_rad - table.Double(r, "true_azimuth_rad"),
                                              frame.mast_elevation_rad - table.Double(r, "true_elevation_rad"));
-    if (index == 0) EXPECT_LT(pointing_error, 1e-15) << where;
-    if (index >= 2) EXPECT_GT(pointing_error, 1e-4) << where;
+    if (index == 0) {
+      EXPECT_LT(pointing_error, 1e-15) << where;
+    }
+    if (index >= 2) {
+      EXPECT_GT(pointing_error, 1e-4) << where;
+    }
     // Back-projecting the rendered depth around that pixel lands on the
     // designated point (within the depth tolerance and a pixel footprint).
     const cv::Mat depth = cv::imread((dir / "truth" / "depth" / cam.name / fmt::format("{:06d}.tiff", index)).string(),
@@ -520,7 +528,15 @@ TEST(TargetApproachSimulation, TruthFileLocatesTheDesignatedPoint) {
     const double footprint = p.z() / cam.intrinsics.fx();
     EXPECT_LT(nearest, 0.01 * p.z() + 0.005 + 1.5 * footprint) << where;
     if (cam.name == "mast_left") largest_offset = std::max(largest_offset, (uv - Eigen::Vector2d(79.5, 59.5)).norm());
-    if (index == 0 && cam.name == "mast_left") EXPECT_LT((uv - ds.target->pixel).norm(), 1e-6);
+    // The designation is the pixel whose depth gave the designated point: an
+    // integer pixel, on which the point projects to within the renderer's
+    // level of detail (the point has the surface's exact height; at 160x120
+    // a pixel spans 5 cm of the rock 10 m away, and the level's surface
+    // follows the rock's face to a few millimetres: under a pixel).
+    if (index == 0 && cam.name == "mast_left") {
+      EXPECT_EQ(ds.target->pixel, ds.target->pixel.array().round().matrix());
+      EXPECT_LT((uv - ds.target->pixel).norm(), 1.0);
+    }
   }
   const nlohmann::json summary = ParseJson(ReadFileBytes(dir / "truth" / "simulation.json"), "simulation.json");
   EXPECT_NEAR(summary.at("target").at("max_offset_from_centre_px").get<double>(), largest_offset, 1e-5);

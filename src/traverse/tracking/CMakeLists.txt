@@ -4,7 +4,7 @@ traverse_module(tracking
     target_tracker.cc
     track_runner.cc
   DEPS
-    traverse_util traverse_geometry traverse_camera traverse_io traverse_stereo traverse_odometry
+    traverse_util traverse_geometry traverse_io traverse_stereo traverse_odometry
     Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json
     opencv_core opencv_imgproc opencv_tracking
   TESTS

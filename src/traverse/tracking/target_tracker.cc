@@ -185,9 +185,9 @@ void TargetTracker::BuildPyramid(const cv::Mat& left) {
 
 std::optional<Eigen::Vector3d> TargetTracker::StereoPoint(const cv::Mat& left, const cv::Mat& right,
                                                           const Eigen::Vector2d& pixel, double d_min, double d_max,
-                                                          double* score) const {
+                                                          double* score, int window_px) const {
   if (score != nullptr) *score = kNaN;
-  const int w = options_.stereo_window_px, h = w / 2;
+  const int w = window_px > 0 ? window_px : options_.stereo_window_px, h = w / 2;
   d_min = std::max(d_min, 0.0);
   if (!(d_max > d_min)) return std::nullopt;
   const double u = pixel.x(), v = pixel.y();
@@ -352,7 +352,7 @@ TargetState TargetTracker::Designate(const cv::Mat& left, const cv::Mat& right, 
   warp_ << 1, 0, pixel.x(), 0, 1, pixel.y();
   previous_ = original_;
   previous_pixel_ = pixel;
-  previous_mask_ = SurfaceMask(left, right, pixel, 4, d0);
+  if (options_.recent_template_px > 0) previous_mask_ = SurfaceMask(left, right, pixel, 4, d0);
   lost_ = false;
   state_ = TargetState{};
   state_.pixel = pixel;
@@ -461,12 +461,22 @@ TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, con
   const cv::Mat& img = pyramid_[static_cast<size_t>(level)];
   Warp wl = WarpToLevel(w, level);
 
-  // 2. Coarse NCC search with the largest template warped by the prediction.
+  // Search radius: the prediction's error bound seen at this range, at
+  // least the configured radius [px].
+  const double bound_px = options_.verify_sigmas * geometry_.fx_px * PredictionBound(p_pred) / p_pred.z();
+  const double radius_full =
+      std::min(std::max<double>(options_.search_radius_px, bound_px), 0.5 * std::max(left.cols, left.rows));
+  // 2. Coarse NCC search with the largest template that, warped by the
+  // prediction, fits a quarter of the image.
   {
-    const Template& t = templates_.front();
+    const double sl = WarpScale(wl);
+    size_t pick = 0;
+    while (pick + 1 < templates_.size() && (templates_[pick].size - 1) * sl + 1 > 0.5 * std::min(img.cols, img.rows)) {
+      ++pick;
+    }
+    const Template& t = templates_[pick];
     const Eigen::Matrix2d a = wl.leftCols<2>();
     const Eigen::Matrix2d a_inv = a.inverse();
-    const double sl = WarpScale(wl);
     const int mh = std::max(3, static_cast<int>(std::lround(0.5 * (t.size - 1) * sl)));
     cv::Mat templ(2 * mh + 1, 2 * mh + 1, CV_32F);
     bool ok = true;
@@ -481,11 +491,6 @@ TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, con
         templ.at<float>(j + mh, i + mh) = static_cast<float>(v);
       }
     }
-    // Search radius: the prediction's error bound seen at this range, at
-    // least the configured radius, in level pixels.
-    const double bound_px = options_.verify_sigmas * geometry_.fx_px * PredictionBound(p_pred) / p_pred.z();
-    const double radius_full = std::min(std::max<double>(options_.search_radius_px, bound_px),
-                                        0.5 * std::max(left.cols, left.rows));
     const int r = std::max(2, static_cast<int>(std::ceil(radius_full / std::ldexp(1.0, level))));
     const Eigen::Vector2d c = wl.col(2);
     const int x0 = std::max(0, static_cast<int>(std::floor(c.x())) - r - mh);
@@ -539,7 +544,46 @@ TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, con
       s.fallbacks.push_back(fmt::format("affine level {}", k + 1));
     }
   }
-  if (!coarse_ok && s.affine_levels == 0) {
+  const bool original_ok = coarse_ok || s.affine_levels > 0;
+  // Where the original templates put the target (or the prediction).
+  const Warp full = original_ok ? WarpToFull(wl, level) : w;
+  const Eigen::Vector2d original_pixel = full.col(2);
+  // 3b. The recent template: the last image's patch around the last
+  // tracked point, aligned at full resolution from where the original's
+  // alignment moved it (the warp between the two images), kept when it
+  // lands within the original's error bound (Matthews, Ishikawa & Baker,
+  // "The template update problem", PAMI 2004: the original corrects the
+  // drift of the updated template, the updated one the original's bias).
+  // Where the originals found nothing, it is bounded by the prediction's
+  // search radius instead.
+  std::optional<Eigen::Vector2d> recent_pixel;
+  if (options_.recent_template_px > 0 && !previous_.empty()) {
+    Template recent;
+    // As large as the target has grown, up to recent_template_px.
+    const int size = std::clamp(2 * static_cast<int>(std::lround(4.5 * state_.scale)) + 1, 9,
+                                std::max(9, options_.recent_template_px));
+    if (BuildTemplate(previous_, previous_pixel_, size, &previous_mask_, size / 2, &recent)) {
+      Eigen::Matrix3d cur = Eigen::Matrix3d::Identity(), prev = Eigen::Matrix3d::Identity();
+      cur.topRows<2>() = full;
+      prev.topRows<2>() = warp_;
+      const Eigen::Matrix3d rel = cur * prev.inverse();
+      Warp wr;
+      wr.leftCols<2>() = rel.topLeftCorner<2, 2>();
+      wr.col(2) = rel.topLeftCorner<2, 2>() * previous_pixel_ + rel.topRightCorner<2, 1>();
+      const Eigen::Vector2d start = wr.col(2);
+      double ncc = 0.0;
+      const bool ok = AlignLevel(recent, pyramid_.front(), &wr, &ncc);
+      const double bound = original_ok ? options_.recent_bound_px * std::max(1.0, WarpScale(full)) : radius_full;
+      if (ok && ncc >= options_.min_affine_ncc && (wr.col(2) - original_pixel).norm() <= bound &&
+          (wr.col(2) - start).norm() <= bound) {
+        recent_pixel = wr.col(2);
+        s.recent_ncc = ncc;
+      } else {
+        s.fallbacks.push_back("recent template");
+      }
+    }
+  }
+  if (!original_ok && !recent_pixel) {
     // Nothing matched: the prediction stands.
     s.status = TargetStatus::kPredicted;
     s.pixel = u_pred;
@@ -547,43 +591,11 @@ TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, con
     s.scale = scale;
     warp_ = w;
   } else {
-    const Warp previous_warp = warp_;
-    warp_ = WarpToFull(wl, level);
+    warp_ = full;
+    if (!original_ok) warp_.col(2) = *recent_pixel;  // the originals follow the recent template's position
     s.status = TargetStatus::kTracked;
-    s.pixel = warp_.col(2);
+    s.pixel = recent_pixel.value_or(original_pixel);
     s.scale = WarpScale(warp_);
-    // 3b. The recent template: the last image's patch around the last
-    // tracked point, aligned at full resolution from where the original's
-    // alignment moved it (the warp between the two images), kept when it
-    // lands within the original's error bound (Matthews, Ishikawa & Baker,
-    // "The template update problem", PAMI 2004: the original corrects the
-    // drift of the updated template, the updated one the original's bias).
-    if (options_.recent_template_px > 0 && !previous_.empty()) {
-      Template recent;
-      // As large as the target has grown, up to recent_template_px.
-      const int size = std::clamp(2 * static_cast<int>(std::lround(4.5 * state_.scale)) + 1, 9,
-                                  std::max(9, options_.recent_template_px));
-      if (BuildTemplate(previous_, previous_pixel_, size, &previous_mask_, size / 2, &recent)) {
-        Eigen::Matrix3d cur = Eigen::Matrix3d::Identity(), prev = Eigen::Matrix3d::Identity();
-        cur.topRows<2>() = warp_;
-        prev.topRows<2>() = previous_warp;
-        const Eigen::Matrix3d rel = cur * prev.inverse();
-        Warp wr;
-        wr.leftCols<2>() = rel.topLeftCorner<2, 2>();
-        wr.col(2) = rel.topLeftCorner<2, 2>() * previous_pixel_ + rel.topRightCorner<2, 1>();
-        const Eigen::Vector2d start = wr.col(2);
-        double ncc = 0.0;
-        const bool ok = AlignLevel(recent, pyramid_.front(), &wr, &ncc);
-        const double bound = options_.recent_bound_px * std::max(1.0, s.scale);
-        if (ok && ncc >= options_.min_affine_ncc && (wr.col(2) - s.pixel).norm() <= bound &&
-            (wr.col(2) - start).norm() <= bound) {
-          s.pixel = wr.col(2);
-          s.recent_ncc = ncc;
-        } else {
-          s.fallbacks.push_back("recent template");
-        }
-      }
-    }
     // 4. Stereo verification around the predicted disparity.
     const double bound = PredictionBound(p_pred) * options_.verify_sigmas;
     const double fb = geometry_.fx_px * geometry_.baseline_m;
@@ -606,7 +618,7 @@ TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, con
                         Eigen::Vector2d(-hl, hl)}) {
     s.outline.push_back(warp_.leftCols<2>() * c + warp_.col(2));
   }
-  if (s.status == TargetStatus::kTracked) {
+  if (s.status == TargetStatus::kTracked && options_.recent_template_px > 0) {
     previous_ = pyramid_.front();
     previous_pixel_ = s.pixel;
     const int size = std::clamp(2 * static_cast<int>(std::lround(4.5 * s.scale)) + 1, 9,

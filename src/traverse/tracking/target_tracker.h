@@ -71,14 +71,14 @@ struct TargetTrackerOptions {
   // last tracked image (0: none; it grows with the target from 9 px), odd,
   // >= 7; its result is kept when it lies within
   // recent_bound_px · max(1, scale) of the original templates' (> 0).
-  int recent_template_px = 31;
+  int recent_template_px = 0;
   double recent_bound_px = 2.0;
   // Designation: the largest template's intensity standard deviation must
   // reach this [DN] (a textureless patch cannot be tracked), > 0.
   double min_texture_dn = 3.0;
   // Stereo: window side [px] (odd, >= 5), minimum NCC of the match and
   // the range of depths searched at designation [m].
-  int stereo_window_px = 15;
+  int stereo_window_px = 11;
   double min_stereo_ncc = 0.7;
   double min_range_m = 0.3;
   double max_range_m = 60.0;
@@ -144,10 +144,12 @@ class TargetTracker {
   const RectifiedGeometry& geometry() const { return geometry_; }
 
   // Stereo match of `pixel` of `left` along its row of `right` within
-  // disparities [d_min, d_max]; the triangulated point or nothing (no
-  // match above min_stereo_ncc, or the window leaves an image).
+  // disparities [d_min, d_max] with a window of `window_px` (0:
+  // stereo_window_px); the triangulated point or nothing (no match above
+  // min_stereo_ncc, or the window leaves an image).
   std::optional<Eigen::Vector3d> StereoPoint(const cv::Mat& left, const cv::Mat& right, const Eigen::Vector2d& pixel,
-                                             double d_min, double d_max, double* score = nullptr) const;
+                                             double d_min, double d_max, double* score = nullptr,
+                                             int window_px = 0) const;
   Eigen::Vector2d Project(const Eigen::Vector3d& p) const;
 
  private:
