@@ -55,6 +55,16 @@ Warp WarpToFull(const Warp& w, int level) {
   return out;
 }
 
+// The corners of a template of side `size` through the warp.
+std::vector<Eigen::Vector2d> Outline(const Warp& w, int size) {
+  const double h = size / 2.0;
+  std::vector<Eigen::Vector2d> out;
+  for (const auto& c : {Eigen::Vector2d(-h, -h), Eigen::Vector2d(h, -h), Eigen::Vector2d(h, h), Eigen::Vector2d(-h, h)}) {
+    out.push_back(w.leftCols<2>() * c + w.col(2));
+  }
+  return out;
+}
+
 double WarpScale(const Warp& w) { return std::sqrt(std::abs(w.leftCols<2>().determinant())); }
 
 // Sub-pixel offset of a peak from three samples (parabola), in [-0.5, 0.5].
@@ -362,11 +372,7 @@ TargetState TargetTracker::Designate(const cv::Mat& left, const cv::Mat& right, 
   state_.ncc = 1.0;
   state_.affine_ncc = 1.0;
   state_.affine_levels = static_cast<int>(templates_.size());
-  const double hl = options_.template_sizes_px.front() / 2.0;
-  for (const auto& c : {Eigen::Vector2d(-hl, -hl), Eigen::Vector2d(hl, -hl), Eigen::Vector2d(hl, hl),
-                        Eigen::Vector2d(-hl, hl)}) {
-    state_.outline.push_back(warp_.leftCols<2>() * c + warp_.col(2));
-  }
+  state_.outline = Outline(warp_, options_.template_sizes_px.front());
   return state_;
 }
 
@@ -544,7 +550,15 @@ TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, con
       s.fallbacks.push_back(fmt::format("affine level {}", k + 1));
     }
   }
-  const bool original_ok = coarse_ok || s.affine_levels > 0;
+  // A coarse peak that no affine level confirms is trusted only near the
+  // prediction (within search_radius_px): on rock fields the wide window
+  // holds look-alikes.
+  bool original_ok = s.affine_levels > 0;
+  if (coarse_ok && !original_ok) {
+    const double from_prediction = (Eigen::Vector2d(ToFull(wl(0, 2), level), ToFull(wl(1, 2), level)) - u_pred).norm();
+    original_ok = from_prediction <= options_.search_radius_px;
+    if (!original_ok) s.fallbacks.push_back("coarse match unconfirmed");
+  }
   // Where the original templates put the target (or the prediction).
   const Warp full = original_ok ? WarpToFull(wl, level) : w;
   const Eigen::Vector2d original_pixel = full.col(2);
@@ -613,11 +627,7 @@ TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, con
       s.fallbacks.push_back("stereo");
     }
   }
-  const double hl = options_.template_sizes_px.front() / 2.0;
-  for (const auto& c : {Eigen::Vector2d(-hl, -hl), Eigen::Vector2d(hl, -hl), Eigen::Vector2d(hl, hl),
-                        Eigen::Vector2d(-hl, hl)}) {
-    s.outline.push_back(warp_.leftCols<2>() * c + warp_.col(2));
-  }
+  s.outline = Outline(warp_, options_.template_sizes_px.front());
   if (s.status == TargetStatus::kTracked && options_.recent_template_px > 0) {
     previous_ = pyramid_.front();
     previous_pixel_ = s.pixel;

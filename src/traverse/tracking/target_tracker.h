@@ -27,7 +27,9 @@
 //     matching the original, never the last image, keeps the track from
 //     drifting. A level that does not converge, correlates below
 //     min_affine_ncc or jumps away keeps the previous level's result
-//     (fallback "affine level K").
+//     (fallback "affine level K"); a coarse peak no level confirms is
+//     trusted only within search_radius_px of the prediction (else fallback
+//     "coarse match unconfirmed": the prediction stands).
 //  4. Stereo verification. The tracked point is matched along its row in
 //     the right image (NCC, sub-pixel) and triangulated; a 3D point farther
 //     from the prediction than its error bound, or no match, keeps the
@@ -56,7 +58,9 @@ struct TargetTrackerOptions {
   // the first is the coarse match, the last sets the accuracy.
   std::vector<int> template_sizes_px = {41, 25, 15};
   // Half-size of the NCC search window around the prediction [px of the
-  // full-resolution image], >= 1.
+  // full-resolution image], >= 1 (it widens to the prediction's error
+  // bound); also how far from the prediction a coarse peak no affine level
+  // confirms may lie.
   int search_radius_px = 48;
   // Accept the coarse NCC peak from this score, in (-1, 1).
   double min_ncc = 0.5;
