@@ -93,7 +93,7 @@ struct TargetTrackerOptions {
   // The error bound of the predicted 3D position: abs + rel · range [m];
   // a stereo point within verify_sigmas of it confirms the track.
   double prediction_error_abs_m = 0.05;
-  double prediction_error_rel = 0.08;
+  double prediction_error_rel = 0.03;
   double verify_sigmas = 3.0;
   // Throws OptionError("TargetTrackerOptions", field, expectation).
   void Check() const;
