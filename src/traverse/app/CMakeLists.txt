@@ -9,7 +9,7 @@ traverse_module(app
     track_command.cc
   DEPS
     traverse_util traverse_camera traverse_io traverse_sim traverse_odometry traverse_tracking
-    CLI11::CLI11 fmt::fmt opencv_core opencv_imgcodecs
+    CLI11::CLI11 fmt::fmt opencv_core
 )
 target_compile_definitions(traverse_app PRIVATE TRAVERSE_DEFAULT_DATA_DIR="${TRAVERSE_DATA_DIR}")
 

@@ -8,10 +8,10 @@
 #include <regex>
 
 #include <fmt/format.h>
-#include <opencv2/imgcodecs.hpp>
 
 #include "traverse/app/command.h"
 #include "traverse/io/dataset.h"
+#include "traverse/io/image_file.h"
 #include "traverse/io/json_file.h"
 #include "traverse/tracking/track_runner.h"
 #include "traverse/util/atomic_file.h"
@@ -35,11 +35,6 @@ Eigen::Vector2d ParsePixel(const std::string& text) {
   throw Error("--target", "", "a pixel U,V (two finite numbers, e.g. 412.5,233), got '" + text + "'");
 }
 
-void WriteImage(const std::filesystem::path& path, const cv::Mat& image) {
-  AtomicFile file(path);
-  if (!cv::imwrite(file.temp_path().string(), image)) throw Error(path.string(), "", "a writable image file");
-  file.Commit();
-}
 
 }  // namespace
 
@@ -88,7 +83,7 @@ int RunTrack(int argc, char** argv) {
     for (size_t k = 0; k < report.frames.size(); ++k) {
       if (k != 0 && k + static_cast<size_t>(overlays) < report.frames.size()) continue;
       const cv::Mat img = TrackOverlay(dataset, report.frames[k]);
-      if (!img.empty()) WriteImage(dir / "overlay" / fmt::format("{:06d}.png", report.frames[k].frame), img);
+      if (!img.empty()) WriteImageFile(dir / "overlay" / fmt::format("{:06d}.png", report.frames[k].frame), img);
     }
     const nlohmann::json json = report.ToJson();
     WriteJsonFile(dir / "track.json", json);

@@ -15,6 +15,7 @@
 #include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
 
+#include "traverse/util/atomic_file.h"
 #include "traverse/util/error.h"
 #include "traverse/util/text.h"
 
@@ -232,6 +233,12 @@ cv::Mat ReadGreyImageFile(const std::filesystem::path& path, std::string* why) {
   }
   if (img.empty() && why != nullptr) *why = reason.empty() ? "cannot decode" : reason;
   return img;
+}
+
+void WriteImageFile(const std::filesystem::path& path, const cv::Mat& image) {
+  AtomicFile file(path);
+  if (!cv::imwrite(file.temp_path().string(), image)) throw Error(path.string(), "", "a writable image file");
+  file.Commit();
 }
 
 }  // namespace traverse

@@ -27,4 +27,10 @@ std::optional<cv::Size> ReadImageFileSize(const std::filesystem::path& path);
 // given ("not a regular file", "libpng: IDAT: CRC error", ...).
 cv::Mat ReadGreyImageFile(const std::filesystem::path& path, std::string* why = nullptr);
 
+// Writes `image` in the format its extension names (cv::imwrite: PNG, float
+// TIFF, ...) under a temporary name and renames it into place, so the file
+// is never seen half-written. Throws Error naming the path when it cannot be
+// written.
+void WriteImageFile(const std::filesystem::path& path, const cv::Mat& image);
+
 }  // namespace traverse

@@ -14,7 +14,7 @@ traverse_module(sim
     terrain.cc
   DEPS
     traverse_util traverse_geometry traverse_camera traverse_io
-    Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json opencv_core opencv_imgproc opencv_imgcodecs
+    Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json opencv_core opencv_imgproc
   TESTS
     baked_surface_test.cc
     gpr_sim_test.cc
@@ -24,5 +24,5 @@ traverse_module(sim
     simulate_test.cc
     terrain_test.cc
   TEST_DEPS
-    opencv_features2d
+    opencv_features2d opencv_imgcodecs
 )

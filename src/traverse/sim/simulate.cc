@@ -7,10 +7,10 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
-#include <opencv2/imgcodecs.hpp>
 #include <optional>
 
 #include "traverse/geometry/rigid3.h"
+#include "traverse/io/image_file.h"
 #include "traverse/io/json_file.h"
 #include "traverse/io/trajectory_io.h"
 #include "traverse/util/atomic_file.h"
@@ -47,12 +47,6 @@ std::vector<double> FrameTimes(const Scenario& s, const Motion& motion) {
   }
   if (s.max_frames > 0 && static_cast<int>(unique.size()) > s.max_frames) unique.resize(static_cast<size_t>(s.max_frames));
   return unique;
-}
-
-void WriteImage(const std::filesystem::path& path, const cv::Mat& image) {
-  AtomicFile file(path);
-  if (!cv::imwrite(file.temp_path().string(), image)) throw Error(path.string(), "", "a writable image file");
-  file.Commit();
 }
 
 // Seeded per-frame illumination change: gain 1 + a·u, offset 5a·v DN with
@@ -399,9 +393,9 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
       const CameraSpec& cam = s.cameras[c];
       const RenderedImage& img = rendered[c];
       ++images;
-      WriteImage(out_dir / cam.name / file, img.image);
+      WriteImageFile(out_dir / cam.name / file, img.image);
       if (options.write_depth) {
-        WriteImage(out_dir / "truth" / "depth" / cam.name / fmt::format("{:06d}.tiff", i), img.depth);
+        WriteImageFile(out_dir / "truth" / "depth" / cam.name / fmt::format("{:06d}.tiff", i), img.depth);
       }
       if (mast_target && cam.on_mast) {
         const Eigen::Vector3d p =
