@@ -238,6 +238,11 @@ Rigid3d MastConfig::RoverFromHead(double azimuth_rad, double elevation_rad) cons
   return rover_from_mast * Rigid3d(az * el, Eigen::Vector3d::Zero());
 }
 
+std::pair<double, double> MastConfig::AnglesToward(const Eigen::Vector3d& p_in_rover) const {
+  const Eigen::Vector3d p = rover_from_mast.Inverse() * p_in_rover;
+  return {std::atan2(p.y(), p.x()), std::atan2(p.z(), std::hypot(p.x(), p.y()))};
+}
+
 Rigid3d Dataset::RoverFromCamera(const DatasetCamera& camera, const Frame& frame) const {
   if (!camera.on_mast) return camera.rover_from_camera;
   if (!mast) throw Error((root / "dataset.json").string(), "mast", "a mast for the mast camera " + camera.name);

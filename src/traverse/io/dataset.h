@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "traverse/camera/pinhole.h"
@@ -27,6 +28,10 @@ namespace traverse {
 struct MastConfig {
   Rigid3d rover_from_mast;
   Rigid3d RoverFromHead(double azimuth_rad, double elevation_rad) const;
+  // The (azimuth, elevation) [rad] that put `p_in_rover` on the head's
+  // boresight (its x axis), seen from the rotation centre: how a rover
+  // points its mast at a target.
+  std::pair<double, double> AnglesToward(const Eigen::Vector3d& p_in_rover) const;
 };
 
 struct DatasetCamera {

@@ -222,6 +222,18 @@ TEST_F(DatasetErrors, BadSensorFiles) {
   EXPECT_NE(ErrorOf().find("groundtruth.tum: expected a readable file"), std::string::npos) << ErrorOf();
 }
 
+TEST(Dataset, MastAnglesTowardAPointPutItOnTheBoresight) {
+  MastConfig mast{Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.3, 0.0, 1.4))};
+  const Eigen::Vector3d p(4.0, 1.0, 0.2);
+  const auto [az, el] = mast.AnglesToward(p);
+  const Rigid3d rover_from_head = mast.RoverFromHead(az, el);
+  const Eigen::Vector3d in_head = rover_from_head.Inverse() * p;
+  EXPECT_NEAR(in_head.y(), 0.0, 1e-12);
+  EXPECT_NEAR(in_head.z(), 0.0, 1e-12);
+  EXPECT_GT(in_head.x(), 0.0);
+}
+
+
 TEST(Dataset, UnknownFolderIsAClearError) {
   testing::TempDir dir;
   try {

@@ -249,8 +249,7 @@ Trajectory OnboardEstimate(const Motion& motion, const Trajectory& site_from_rov
 std::pair<double, double> SimulatedWorld::PointMast(const Rigid3d& site_from_rover,
                                                     const Eigen::Vector3d& target_in_site) const {
   TRV_CHECK(scenario_.mast.has_value());
-  const Eigen::Vector3d t = scenario_.mast->rover_from_mast.Inverse() * (site_from_rover.Inverse() * target_in_site);
-  return {std::atan2(t.y(), t.x()), std::atan2(t.z(), std::hypot(t.x(), t.y()))};
+  return scenario_.mast->AnglesToward(site_from_rover.Inverse() * target_in_site);
 }
 
 Eigen::Vector3d SimulatedWorld::TargetInCamera(const CameraSpec& camera, size_t frame) const {

@@ -1,6 +1,5 @@
 traverse_module(tracking
   SRCS
-    mast_pointing.cc
     target_tracker.cc
     track_runner.cc
   DEPS

@@ -10,7 +10,6 @@
 #include "traverse/sim/render.h"
 #include "traverse/sim/scenario.h"
 #include "traverse/sim/simulate.h"
-#include "traverse/tracking/mast_pointing.h"
 
 namespace traverse {
 namespace {
@@ -164,17 +163,6 @@ TEST(TargetTracker, FollowsTheDesignatedPointOnTheApproach) {
   EXPECT_LT(final_px, 0.5 * predicted_px);  // the image, not the motion estimate, holds the target
   EXPECT_LT(max_px, 3.0);
   EXPECT_LT((s.point - truth).norm(), 0.05 * truth.z());
-}
-
-TEST(MastPointing, PutsThePointOnTheBoresight) {
-  MastConfig mast{Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.3, 0.0, 1.4))};
-  const Eigen::Vector3d p(4.0, 1.0, 0.2);
-  const auto [az, el] = PointMastAt(mast, p);
-  const Rigid3d rover_from_head = mast.RoverFromHead(az, el);
-  const Eigen::Vector3d in_head = rover_from_head.Inverse() * p;
-  EXPECT_NEAR(in_head.y(), 0.0, 1e-12);
-  EXPECT_NEAR(in_head.z(), 0.0, 1e-12);
-  EXPECT_GT(in_head.x(), 0.0);
 }
 
 }  // namespace

@@ -10,7 +10,6 @@
 #include "traverse/odometry/dead_reckoning.h"
 #include "traverse/io/image_file.h"
 #include "traverse/odometry/image_source.h"
-#include "traverse/tracking/mast_pointing.h"
 #include "traverse/util/error.h"
 
 namespace traverse {
@@ -241,7 +240,7 @@ TrackReport RunTracking(const Dataset& ds, const Designation& designation, const
       for (const Eigen::Vector2d& c : state.outline) out.outline.push_back(map.ToRaw(c));
     }
     if (ds.mast && left.on_mast && out.status != TargetStatus::kLost) {
-      out.pointing = PointMastAt(*ds.mast, rover_from_rect(f) * state.point);
+      out.pointing = ds.mast->AnglesToward(rover_from_rect(f) * state.point);
     }
     if (report.has_truth) {
       if (const std::optional<Rigid3d> world_from_rover = ds.groundtruth->Interpolate(f.t, 1e-6)) {
