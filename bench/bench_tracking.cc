@@ -62,8 +62,6 @@ const Frames& TwoFrames() {
 
 void BM_TrackerUpdate(benchmark::State& state) {
   const Frames& f = TwoFrames();
-  TargetTracker tracker(f.geometry);
-  tracker.Designate(f.left0, f.right0, f.target);
   for (auto _ : state) {
     state.PauseTiming();
     TargetTracker t = [&] {

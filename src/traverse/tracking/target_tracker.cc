@@ -195,9 +195,15 @@ void TargetTracker::BuildPyramid(const cv::Mat& left) {
 
 std::optional<Eigen::Vector3d> TargetTracker::StereoPoint(const cv::Mat& left, const cv::Mat& right,
                                                           const Eigen::Vector2d& pixel, double d_min, double d_max,
-                                                          double* score, int window_px) const {
+                                                          double* score) const {
+  return StereoMatch(left, right, pixel, d_min, d_max, options_.stereo_window_px, options_.min_stereo_ncc, score);
+}
+
+std::optional<Eigen::Vector3d> TargetTracker::StereoMatch(const cv::Mat& left, const cv::Mat& right,
+                                                          const Eigen::Vector2d& pixel, double d_min, double d_max,
+                                                          int window_px, double min_ncc, double* score) const {
   if (score != nullptr) *score = kNaN;
-  const int w = window_px > 0 ? window_px : options_.stereo_window_px, h = w / 2;
+  const int w = window_px, h = w / 2;
   d_min = std::max(d_min, 0.0);
   if (!(d_max > d_min)) return std::nullopt;
   const double u = pixel.x(), v = pixel.y();
@@ -220,7 +226,7 @@ std::optional<Eigen::Vector3d> TargetTracker::StereoPoint(const cv::Mat& left, c
   double best_score = 0;
   cv::minMaxLoc(result, nullptr, &best_score, nullptr, &best);
   if (score != nullptr) *score = best_score;
-  if (!(best_score >= options_.min_stereo_ncc)) return std::nullopt;
+  if (!(best_score >= min_ncc)) return std::nullopt;
   double off = 0.0;
   if (best.x > 0 && best.x + 1 < result.cols) {
     const float* r = result.ptr<float>(0);
@@ -284,15 +290,15 @@ std::vector<float> TargetTracker::SurfaceMask(const cv::Mat& left, const cv::Mat
   const double tol = std::max(0.5, options_.surface_depth_tolerance * d0);
   const int side = 2 * half + 1;
   std::vector<float> on_surface(static_cast<size_t>(side * side), 1.0f);
-  TargetTrackerOptions small = options_;
-  small.stereo_window_px = 7;
-  small.min_stereo_ncc = 0.5;
-  const TargetTracker matcher(geometry_, small);
+  // Small windows, so a pixel's match is its own neighbourhood's.
+  constexpr int kWindowPx = 7;
+  constexpr double kMinNcc = 0.5;
   int kept = 0;
   for (int j = -half; j <= half; ++j) {
     for (int i = -half; i <= half; ++i) {
       const Eigen::Vector2d q(pixel.x() + i, pixel.y() + j);
-      const std::optional<Eigen::Vector3d> pq = matcher.StereoPoint(left, right, q, d0 - 3.0 * tol, d0 + 3.0 * tol);
+      const std::optional<Eigen::Vector3d> pq =
+          StereoMatch(left, right, q, d0 - 3.0 * tol, d0 + 3.0 * tol, kWindowPx, kMinNcc, nullptr);
       const bool on = pq && std::abs(fb / pq->z() - d0) <= tol;
       on_surface[static_cast<size_t>((j + half) * side + i + half)] = on ? 1.0f : 0.0f;
       kept += on ? 1 : 0;

@@ -148,12 +148,11 @@ class TargetTracker {
   const RectifiedGeometry& geometry() const { return geometry_; }
 
   // Stereo match of `pixel` of `left` along its row of `right` within
-  // disparities [d_min, d_max] with a window of `window_px` (0:
-  // stereo_window_px); the triangulated point or nothing (no match above
-  // min_stereo_ncc, or the window leaves an image).
+  // disparities [d_min, d_max] (stereo_window_px, min_stereo_ncc); the
+  // triangulated point or nothing (no match above min_stereo_ncc, or the
+  // window leaves an image).
   std::optional<Eigen::Vector3d> StereoPoint(const cv::Mat& left, const cv::Mat& right, const Eigen::Vector2d& pixel,
-                                             double d_min, double d_max, double* score = nullptr,
-                                             int window_px = 0) const;
+                                             double d_min, double d_max, double* score = nullptr) const;
   Eigen::Vector2d Project(const Eigen::Vector3d& p) const;
 
  private:
@@ -163,6 +162,10 @@ class TargetTracker {
   // leaves the image or has no structure.
   static bool BuildTemplate(const cv::Mat& image, const Eigen::Vector2d& pixel, int size,
                             const std::vector<float>* mask, int mask_half, Template* out);
+  // StereoPoint with a window of `window_px` and a minimum score `min_ncc`.
+  std::optional<Eigen::Vector3d> StereoMatch(const cv::Mat& left, const cv::Mat& right, const Eigen::Vector2d& pixel,
+                                             double d_min, double d_max, int window_px, double min_ncc,
+                                             double* score) const;
   void BuildPyramid(const cv::Mat& left);
   // 1 for the offsets within ±half of `pixel` whose stereo disparity is
   // within the surface tolerance of d0, else 0 (all 1 when few are).
