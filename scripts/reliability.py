@@ -119,6 +119,16 @@ def read_text(path):
         return f.read().decode("utf-8", errors="replace")
 
 
+def write_with_field(src, dest, line, col, raw):
+    """Writes the whitespace-separated text file `src` to `dest` (which may be
+    `src`) with field `col` of line `line` (both from 0) replaced by `raw`."""
+    lines = read_text(src).splitlines()
+    fields = lines[line].split()
+    fields[col] = raw
+    lines[line] = " ".join(fields)
+    write_text(dest, "\n".join(lines) + "\n")
+
+
 def replace_with(path, kind, target=None):
     """Replace `path` by a FIFO, a directory or a symlink to `target`."""
     if os.path.isdir(path) and not os.path.islink(path):
@@ -765,11 +775,7 @@ class Harness:
             def build(d):
                 t = self.fixture("traj")
                 gt = os.path.join(d, "gt.tum")
-                lines = read_text(os.path.join(t, "gt.tum")).splitlines()
-                f = lines[5].split()
-                f[col] = raw
-                lines[5] = " ".join(f)
-                write_text(gt, "\n".join(lines) + "\n")
+                write_with_field(os.path.join(t, "gt.tum"), gt, 5, col, raw)
                 if cmd == "info":
                     self.case(1, "info: TUM trajectory", f"field {col} = {raw}", ["info", gt], inputs=[gt],
                               mention=["gt.tum"])
@@ -796,23 +802,13 @@ class Harness:
 
         def kitti_calib(d):
             k = self.copy("kitti", os.path.join(d, "kitti"))
-            calib = os.path.join(k, "calib.txt")
-            lines = read_text(calib).splitlines()
-            f = lines[0].split()
-            f[1] = "1e400"
-            lines[0] = " ".join(f)
-            write_text(calib, "\n".join(lines) + "\n")
+            write_with_field(os.path.join(k, "calib.txt"), os.path.join(k, "calib.txt"), 0, 1, "1e400")
             self.case(1, "info: KITTI calib.txt", "P0 fx = 1e400", ["info", k], inputs=[k], mention=["calib.txt"])
         self.guarded(1, "info: KITTI calib.txt", "P0 fx = 1e400", kitti_calib)
 
         def kitti_poses(d):
             k = self.copy("kitti", os.path.join(d, "kitti"))
-            poses = os.path.join(k, "poses.txt")
-            lines = read_text(poses).splitlines()
-            f = lines[2].split()
-            f[3] = "-1e400"
-            lines[2] = " ".join(f)
-            write_text(poses, "\n".join(lines) + "\n")
+            write_with_field(os.path.join(k, "poses.txt"), os.path.join(k, "poses.txt"), 2, 3, "-1e400")
             self.case(1, "info: KITTI poses.txt", "pose 3 tx = -1e400", ["info", k], inputs=[k], mention=["poses.txt"])
         self.guarded(1, "info: KITTI poses.txt", "pose tx = -1e400", kitti_poses)
 
