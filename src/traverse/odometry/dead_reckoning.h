@@ -8,6 +8,15 @@
 // attitude. Wheel slip is not observable here: with slip ratio s the distance
 // is overestimated by 1/(1 − s) — which is why visual odometry exists.
 //
+// Standstills (both wheels still for at least 0.2 s, with an IMU) aid the
+// attitude, as a rover's navigation does at every stop: the attitude holds
+// still there (zero rate); the gyro's mean there is its bias (a running mean
+// over the standstills so far, subtracted from then on); and the mean
+// specific force is gravity, so the attitude is tilted back onto the first
+// standstill's gravity direction (the heading is untouched: only vision or
+// a sun sensor observes it). A rover that never stops is integrated from the
+// gyro alone, as before.
+//
 //   DeadReckoning dr(dataset);                   // needs wheels (+ imu)
 //   Rigid3d step = dr.RelativeMotion(t0, t1);   // rover_t0_from_rover_t1
 //   Trajectory traj = dr.Integrate(frame_times); // world_from_rover, F0 at times[0]

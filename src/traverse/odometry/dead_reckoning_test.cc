@@ -59,6 +59,44 @@ TEST(DeadReckoning, ReproducesAnArcFromWheelsAndGyro) {
   }
 }
 
+// Stop and go on level ground, straight ahead, with a biased gyro: 2 s
+// stops, then 5 s of driving. The gyro reads only its bias, the
+// accelerometer gravity.
+TEST(DeadReckoning, StandstillsLevelTheAttitudeAndMeasureTheGyroBias) {
+  const Eigen::Vector3d bias(4e-4, -3e-4, 5e-4);  // [rad/s]
+  const Rigid3d rover_from_imu(ExpSO3(Eigen::Vector3d(0.1, 0.2, -0.3)), Eigen::Vector3d(0, 0, 0.5));
+  WheelConfig wheels{50.0, kWheel, kTrack};
+  ImuConfig imu;
+  imu.rate_hz = 200.0;
+  imu.rover_from_imu = rover_from_imu;
+  std::vector<WheelSample> wheel_samples;
+  std::vector<ImuSample> imu_samples;
+  const auto driving = [](double t) { return std::fmod(t, 7.0) >= 2.0; };
+  double travelled = 0.0;  // [m]
+  for (int i = 0; i <= 70 * 50; ++i) {
+    const double t = i / 50.0;
+    if (i > 0 && driving(t - 0.01)) travelled += kSpeed / 50.0;
+    wheel_samples.push_back({t, travelled / kWheel, travelled / kWheel});
+  }
+  const Eigen::Vector3d up_imu = rover_from_imu.rotation.conjugate() * Eigen::Vector3d(0, 0, 9.80665);
+  for (int i = 0; i <= 70 * 200; ++i) imu_samples.push_back({i / 200.0, up_imu, bias});
+  const DeadReckoning aided(wheels, wheel_samples, imu, imu_samples);
+  // The drive starts with a stop, which measures the bias (noise-free
+  // here: exactly), so nothing drifts: not the heading, which only the
+  // bias estimate protects, nor roll and pitch, which every stop levels.
+  for (double t : {8.0, 29.5, 63.5}) {
+    const Eigen::Vector3d rot = LogSO3(aided.Pose(t)->rotation);
+    EXPECT_LT(rot.norm(), 1e-9) << "t " << t;
+  }
+  // Without standstills (the wheels never quite still) the bias integrates
+  // over all 50 s of driving and 20 s of stops.
+  std::vector<WheelSample> creeping = wheel_samples;
+  for (size_t i = 0; i < creeping.size(); ++i) creeping[i].left_rad += 1e-9 * static_cast<double>(i);
+  const DeadReckoning unaided(wheels, creeping, imu, imu_samples);
+  const Eigen::Vector3d drift = LogSO3(unaided.Pose(63.5)->rotation);
+  EXPECT_NEAR(drift.norm(), bias.norm() * 63.5, 1e-3 * bias.norm() * 63.5);
+}
+
 TEST(DeadReckoning, SlipMakesTheDistanceLongByOneOverOneMinusSlip) {
   const ArcData d = MakeArc(20.0, 0.3, Rigid3d());
   const DeadReckoning dr(d.wheels, d.wheel_samples, d.imu, d.imu_samples, /*use_gyro=*/true);
