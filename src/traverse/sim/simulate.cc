@@ -1,6 +1,7 @@
 #include "traverse/sim/simulate.h"
 
 #include <fmt/format.h>
+#include <opencv2/imgproc.hpp>
 
 #include <algorithm>
 #include <chrono>
@@ -261,6 +262,46 @@ Eigen::Vector3d SimulatedWorld::TargetInCamera(const CameraSpec& camera, size_t 
   return site_from_camera.Inverse() * *geometry_.target_in_site;
 }
 
+std::optional<SimulatedWorld::Designation> SimulatedWorld::DesignateTarget(const PinholeCamera& camera,
+                                                                           const Rigid3d& site_from_camera,
+                                                                           const cv::Mat& depth) const {
+  if (!scenario_.mast_target_rock) return std::nullopt;
+  const PlacedRock& rock = scenario_.placed_rocks[*scenario_.mast_target_rock];
+  const double c = std::cos(rock.yaw_rad), sn = std::sin(rock.yaw_rad);
+  // The rock's outline on the ground: the ellipsoid's section at the
+  // ground, embed_fraction of its height above the centre.
+  const double section = std::sqrt(1.0 - rock.embed_fraction * rock.embed_fraction);
+  const int w = camera.width(), h = camera.height();
+  const auto site_point = [&](int u, int v) -> std::optional<Eigen::Vector3d> {
+    const double z = depth.at<float>(v, u);
+    if (!std::isfinite(z)) return std::nullopt;
+    const Eigen::Vector3d ray = camera.Unproject(Eigen::Vector2d(u, v));
+    return site_from_camera * (ray / ray.z() * z);
+  };
+  cv::Mat on_rock(h + 2, w + 2, CV_8UC1, cv::Scalar(0));  // one pixel of border: off the rock
+  for (int v = 0; v < h; ++v) {
+    for (int u = 0; u < w; ++u) {
+      const std::optional<Eigen::Vector3d> q = site_point(u, v);
+      if (!q) continue;
+      const Eigen::Vector2d d = q->head<2>() - rock.center;
+      const double x = (c * d.x() + sn * d.y()) / rock.semi_axis_a_m;
+      const double y = (-sn * d.x() + c * d.y()) / rock.semi_axis_b_m;
+      if (x * x + y * y < section * section) on_rock.at<uint8_t>(v + 1, u + 1) = 255;
+    }
+  }
+  cv::Mat inside;
+  cv::distanceTransform(on_rock, inside, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+  double deepest = 0.0;
+  cv::Point at;
+  cv::minMaxLoc(inside, nullptr, &deepest, nullptr, &at);
+  if (!(deepest > 0.0)) return std::nullopt;
+  Designation out;
+  out.pixel = Eigen::Vector2d(at.x - 1, at.y - 1);
+  const Eigen::Vector3d q = *site_point(at.x - 1, at.y - 1);
+  out.point_in_site = Eigen::Vector3d(q.x(), q.y(), surface_->Height(q.x(), q.y()));
+  return out;
+}
+
 Rigid3d SimulatedWorld::SiteFromCamera(const CameraSpec& camera, const Rigid3d& site_from_rover, double azimuth_rad,
                                        double elevation_rad) const {
   if (!camera.on_mast) return site_from_rover * camera.rover_from_camera;
@@ -312,30 +353,12 @@ SimulationSummary Simulate(const Scenario& scenario, const std::filesystem::path
         world.SiteFromCamera(first, geo.site_from_rover[0].pose, geo.mast_azimuth_rad[0], geo.mast_elevation_rad[0]);
     const RenderedImage first_view = render(first.intrinsics, site_from_camera, probe);
     exposure_dn = first_view.exposure_dn;
-    // The designation: of the pixels around the aimed point's projection in
-    // the first left mast image, the one whose surface point (its
-    // ground-truth depth back-projected) lies nearest the aimed point; and
-    // that surface point: the position on the ground whose texture the
-    // pixel shows, at the surface's exact height (which the renderer's level
-    // of detail approximates to a millimetre or so).
+    // The designation, in the first left mast image.
     if (geo.target_in_site && DesignationCamera(s) == 0) {
-      const std::optional<Eigen::Vector2d> px = first.intrinsics.Project(site_from_camera.Inverse() * *geo.target_in_site);
-      double best = std::numeric_limits<double>::infinity();
-      for (int dv = -2; px && dv <= 2; ++dv) {
-        for (int du = -2; du <= 2; ++du) {
-          const Eigen::Vector2d pixel = px->array().round().matrix() + Eigen::Vector2d(du, dv);
-          if (!first.intrinsics.InImage(pixel)) continue;
-          const double z = first_view.depth.at<float>(static_cast<int>(pixel.y()), static_cast<int>(pixel.x()));
-          if (!std::isfinite(z)) continue;
-          const Eigen::Vector3d ray = first.intrinsics.Unproject(pixel);
-          const Eigen::Vector3d q = site_from_camera * (ray / ray.z() * z);
-          const double d = (q - *geo.target_in_site).norm();
-          if (d < best) {
-            best = d;
-            designated = Eigen::Vector3d(q.x(), q.y(), world.surface().Height(q.x(), q.y()));
-            designation_pixel = pixel;
-          }
-        }
+      if (const std::optional<SimulatedWorld::Designation> d =
+              world.DesignateTarget(first.intrinsics, site_from_camera, first_view.depth)) {
+        designated = d->point_in_site;
+        designation_pixel = d->pixel;
       }
     }
   }

@@ -142,6 +142,20 @@ class SimulatedWorld {
   // The designated point in `camera`'s frame at frame `frame`: the true pose
   // and the commanded mast angles (mast-target scenarios; checked).
   Eigen::Vector3d TargetInCamera(const CameraSpec& camera, size_t frame) const;
+  // The designation an operator would make in an image of the mast-target
+  // rock (`depth`: its ground-truth depth, `camera` at `site_from_camera`):
+  // the pixel deepest inside the rock's image (the middle of its visible
+  // face, away from the silhouette, where a surface seen edge-on would make
+  // "the designated point" ill-defined), and the surface point that pixel
+  // shows (its depth back-projected; the height the exact surface's, which
+  // the renderer's level of detail approximates to a millimetre or so).
+  // Nothing when the rock is not in the image (or no mast target).
+  struct Designation {
+    Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
+    Eigen::Vector3d point_in_site = Eigen::Vector3d::Zero();
+  };
+  std::optional<Designation> DesignateTarget(const PinholeCamera& camera, const Rigid3d& site_from_camera,
+                                             const cv::Mat& depth) const;
 
  private:
   Scenario scenario_;

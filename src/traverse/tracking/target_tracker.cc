@@ -1,6 +1,7 @@
 #include "traverse/tracking/target_tracker.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 
@@ -14,6 +15,7 @@ namespace traverse {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
 using Warp = Eigen::Matrix<double, 2, 3>;  // y = A x + b: [A | b]
 
 void Require(bool ok, const char* field, const std::string& expectation) {
@@ -95,6 +97,47 @@ double Ncc(const std::vector<double>& a, const std::vector<float>& b, const std:
   return saa > 0 && sbb > 0 ? sab / std::sqrt(saa * sbb) : 0.0;
 }
 
+// The disparity of `pixel` of `left` along its row of `right`, searched in
+// [d_min, d_max] (NCC of a window_px window, sub-pixel), when the best score
+// reaches min_ncc and the window stays inside both images.
+std::optional<double> MatchAlongRow(const cv::Mat& left, const cv::Mat& right, const Eigen::Vector2d& pixel,
+                                    double d_min, double d_max, int window_px, double min_ncc, double* score) {
+  if (score != nullptr) *score = kNaN;
+  const int w = window_px, h = w / 2;
+  d_min = std::max(d_min, 0.0);
+  if (!(d_max > d_min)) return std::nullopt;
+  const double u = pixel.x(), v = pixel.y();
+  if (u - h < 0 || v - h < 0 || u + h > left.cols - 1 || v + h > left.rows - 1) return std::nullopt;
+  // The right strip covers the window at every disparity in [d_min, d_max];
+  // it is clipped to the image (large disparities may leave it).
+  const double strip_lo = std::max(u - d_max - h, 0.0), strip_hi = std::min(u - d_min + h, right.cols - 1.0);
+  const int strip_w = static_cast<int>(std::floor(strip_hi - strip_lo));
+  if (strip_w < w + 2) return std::nullopt;
+  cv::Mat patch, strip;
+  cv::getRectSubPix(left, cv::Size(w, w), cv::Point2f(static_cast<float>(u), static_cast<float>(v)), patch, CV_32F);
+  // Strip columns sample right-image columns strip_lo + k (a fractional start
+  // keeps the template's sub-pixel position).
+  const double strip_cx = strip_lo + 0.5 * (strip_w - 1);
+  cv::getRectSubPix(right, cv::Size(strip_w, w), cv::Point2f(static_cast<float>(strip_cx), static_cast<float>(v)),
+                    strip, CV_32F);
+  cv::Mat result;
+  cv::matchTemplate(strip, patch, result, cv::TM_CCOEFF_NORMED);
+  cv::Point best;
+  double best_score = 0;
+  cv::minMaxLoc(result, nullptr, &best_score, nullptr, &best);
+  if (score != nullptr) *score = best_score;
+  if (!(best_score >= min_ncc)) return std::nullopt;
+  double off = 0.0;
+  if (best.x > 0 && best.x + 1 < result.cols) {
+    const float* r = result.ptr<float>(0);
+    off = Parabola(r[best.x - 1], r[best.x], r[best.x + 1]);
+  }
+  const double u_right = strip_lo + best.x + off + h;
+  const double d = u - u_right;
+  if (!(d > d_min - 0.5 && d < d_max + 0.5) || !(d > 0)) return std::nullopt;
+  return d;
+}
+
 }  // namespace
 
 // One original template and the inverse compositional data of its affine
@@ -152,6 +195,13 @@ void TargetTrackerOptions::Check() const {
           fmt::format("a non-negative fraction, got {}", prediction_error_rel));
   Require(verify_sigmas > 0 && std::isfinite(verify_sigmas), "verify_sigmas",
           fmt::format("a positive factor, got {}", verify_sigmas));
+  Require(refine_points >= 50, "refine_points", fmt::format("at least 50 points, got {}", refine_points));
+  Require(refine_rotation_sigma_rad > 0 && std::isfinite(refine_rotation_sigma_rad), "refine_rotation_sigma_rad",
+          fmt::format("a positive angle [rad], got {}", refine_rotation_sigma_rad));
+  Require(refine_min_ncc > -1 && refine_min_ncc < 1, "refine_min_ncc",
+          fmt::format("in (-1, 1), got {}", refine_min_ncc));
+  Require(refine_max_shift_px > 0 && std::isfinite(refine_max_shift_px), "refine_max_shift_px",
+          fmt::format("a positive distance [px], got {}", refine_max_shift_px));
 }
 
 const char* TargetStatusName(TargetStatus status) {
@@ -181,15 +231,15 @@ double TargetTracker::PredictionBound(const Eigen::Vector3d& p) const {
   return options_.prediction_error_abs_m + options_.prediction_error_rel * p.norm();
 }
 
-void TargetTracker::BuildPyramid(const cv::Mat& left) {
-  pyramid_.clear();
+void TargetTracker::BuildPyramid(const cv::Mat& image, std::vector<cv::Mat>* pyramid) {
+  pyramid->clear();
   cv::Mat base;
-  left.convertTo(base, CV_32F);
-  pyramid_.push_back(base);
-  while (pyramid_.size() < 7 && std::min(pyramid_.back().cols, pyramid_.back().rows) >= 64) {
+  image.convertTo(base, CV_32F);
+  pyramid->push_back(base);
+  while (pyramid->size() < 7 && std::min(pyramid->back().cols, pyramid->back().rows) >= 64) {
     cv::Mat next;
-    cv::pyrDown(pyramid_.back(), next);
-    pyramid_.push_back(next);
+    cv::pyrDown(pyramid->back(), next);
+    pyramid->push_back(next);
   }
 }
 
@@ -202,40 +252,10 @@ std::optional<Eigen::Vector3d> TargetTracker::StereoPoint(const cv::Mat& left, c
 std::optional<Eigen::Vector3d> TargetTracker::StereoMatch(const cv::Mat& left, const cv::Mat& right,
                                                           const Eigen::Vector2d& pixel, double d_min, double d_max,
                                                           int window_px, double min_ncc, double* score) const {
-  if (score != nullptr) *score = kNaN;
-  const int w = window_px, h = w / 2;
-  d_min = std::max(d_min, 0.0);
-  if (!(d_max > d_min)) return std::nullopt;
+  const std::optional<double> d = MatchAlongRow(left, right, pixel, d_min, d_max, window_px, min_ncc, score);
+  if (!d) return std::nullopt;
+  const double z = geometry_.fx_px * geometry_.baseline_m / *d;
   const double u = pixel.x(), v = pixel.y();
-  if (u - h < 0 || v - h < 0 || u + h > left.cols - 1 || v + h > left.rows - 1) return std::nullopt;
-  // The right strip covers the window at every disparity in [d_min, d_max];
-  // it is clipped to the image (large disparities may leave it).
-  const double strip_lo = std::max(u - d_max - h, 0.0), strip_hi = std::min(u - d_min + h, right.cols - 1.0);
-  const int strip_w = static_cast<int>(std::floor(strip_hi - strip_lo));
-  if (strip_w < w + 2) return std::nullopt;
-  cv::Mat patch, strip;
-  cv::getRectSubPix(left, cv::Size(w, w), cv::Point2f(static_cast<float>(u), static_cast<float>(v)), patch, CV_32F);
-  // Strip columns sample right-image columns strip_lo + k (a fractional start
-  // keeps the template's sub-pixel position).
-  const double strip_cx = strip_lo + 0.5 * (strip_w - 1);
-  cv::getRectSubPix(right, cv::Size(strip_w, w), cv::Point2f(static_cast<float>(strip_cx), static_cast<float>(v)), strip,
-                    CV_32F);
-  cv::Mat result;
-  cv::matchTemplate(strip, patch, result, cv::TM_CCOEFF_NORMED);
-  cv::Point best;
-  double best_score = 0;
-  cv::minMaxLoc(result, nullptr, &best_score, nullptr, &best);
-  if (score != nullptr) *score = best_score;
-  if (!(best_score >= min_ncc)) return std::nullopt;
-  double off = 0.0;
-  if (best.x > 0 && best.x + 1 < result.cols) {
-    const float* r = result.ptr<float>(0);
-    off = Parabola(r[best.x - 1], r[best.x], r[best.x + 1]);
-  }
-  const double u_right = strip_lo + best.x + off + h;
-  const double d = u - u_right;
-  if (!(d > d_min - 0.5 && d < d_max + 0.5) || !(d > 0)) return std::nullopt;
-  const double z = geometry_.fx_px * geometry_.baseline_m / d;
   return Eigen::Vector3d((u - geometry_.cu_px) * z / geometry_.fx_px, (v - geometry_.cv_px) * z / geometry_.fy_px, z);
 }
 
@@ -340,7 +360,13 @@ TargetState TargetTracker::Designate(const cv::Mat& left, const cv::Mat& right, 
     }
   }
   left.convertTo(original_, CV_32F);
+  {
+    const cv::Mat kernel = (cv::Mat_<float>(1, 3) << -0.5f, 0.0f, 0.5f);
+    cv::filter2D(original_, original_gx_, CV_32F, kernel, cv::Point(-1, -1), 0.0, cv::BORDER_REPLICATE);
+    cv::filter2D(original_, original_gy_, CV_32F, kernel.t(), cv::Point(-1, -1), 0.0, cv::BORDER_REPLICATE);
+  }
   origin_ = pixel;
+  cur_from_orig_ = motion_from_orig_ = Rigid3d::Identity();
   templates_.clear();
   // Stereo over the whole range of depths.
   const double fb = geometry_.fx_px * geometry_.baseline_m;
@@ -357,6 +383,21 @@ TargetState TargetTracker::Designate(const cv::Mat& left, const cv::Mat& right, 
   const double d0 = fb / p->z();
   const int hmax = options_.template_sizes_px.front() / 2;
   const std::vector<float> on_surface = SurfaceMask(left, right, pixel, hmax, d0);
+  // The designation image's disparities around the target, for the 3D
+  // refinement's visibility test.
+  original_disparity_half_ = options_.template_sizes_px.front();
+  original_disparity_ = cv::Mat();
+  if (options_.refine_3d) {
+    const int side = 2 * original_disparity_half_ + 1;
+    original_disparity_.create(side, side, CV_32F);
+    for (int j = 0; j < side; ++j) {
+      for (int i = 0; i < side; ++i) {
+        const Eigen::Vector2d q(pixel.x() + i - original_disparity_half_, pixel.y() + j - original_disparity_half_);
+        const std::optional<double> d = MatchAlongRow(left, right, q, 0.5 * d0, 2.0 * d0, 7, 0.7, nullptr);
+        original_disparity_.at<float>(j, i) = d ? static_cast<float>(*d) : std::numeric_limits<float>::quiet_NaN();
+      }
+    }
+  }
   for (const int size : options_.template_sizes_px) {
     Template t;
     if (BuildTemplate(original_, pixel, size, &on_surface, hmax, &t)) {
@@ -366,6 +407,7 @@ TargetState TargetTracker::Designate(const cv::Mat& left, const cv::Mat& right, 
     }  // a smaller template without enough structure is not used
   }
   warp_ << 1, 0, pixel.x(), 0, 1, pixel.y();
+  origin_point_ = *p;
   previous_ = original_;
   previous_pixel_ = pixel;
   if (options_.recent_template_px > 0) previous_mask_ = SurfaceMask(left, right, pixel, 4, d0);
@@ -431,6 +473,347 @@ bool TargetTracker::AlignLevel(const Template& t, const cv::Mat& image, Warp* wa
   return true;
 }
 
+std::optional<TargetTracker::Refined> TargetTracker::Refine3d(const Eigen::Vector2d& pixel, double range_m,
+                                                              double scale, int level, Rigid3d* cur_from_orig) const {
+  const cv::Mat& img = pyramid_[static_cast<size_t>(level)];
+  const cv::Mat& rimg = right_pyramid_[static_cast<size_t>(level)];
+  const double sl = std::ldexp(1.0, level);
+  // The level's pinhole (pyrDown halves about pixel centres).
+  const double fx = geometry_.fx_px / sl, fy = geometry_.fy_px / sl;
+  const double cu = ToLevel(geometry_.cu_px, level), cv = ToLevel(geometry_.cv_px, level);
+  const double fb = fx * geometry_.baseline_m;
+  const double d_target = fb / std::max(range_m, 1e-3);
+  // The full-resolution pinhole, the designation image's too.
+  const double fx0 = geometry_.fx_px, fy0 = geometry_.fy_px, cu0 = geometry_.cu_px, cv0 = geometry_.cv_px;
+  const double fb0 = fx0 * geometry_.baseline_m;
+  // 1. The neighbourhood: the largest original template's footprint, on a
+  // grid of at most refine_points pixels, each triangulated along its row.
+  const int tmax = options_.template_sizes_px.front();
+  const int half = std::max(6, static_cast<int>(std::lround(0.5 * (tmax - 1) * scale / sl)));
+  const int step = std::max(1, static_cast<int>(std::ceil((2.0 * half + 1.0) / std::sqrt(options_.refine_points))));
+  const int cx = static_cast<int>(std::lround(ToLevel(pixel.x(), level)));
+  const int cy = static_cast<int>(std::lround(ToLevel(pixel.y(), level)));
+  struct Point {
+    Eigen::Vector3d p;  // current camera frame [m]
+    double v;           // intensity here
+  };
+  std::vector<Point> points;
+  constexpr int kWindowPx = 7;
+  constexpr double kMinNcc = 0.7;
+  for (int j = -half; j <= half; j += step) {
+    for (int i = -half; i <= half; i += step) {
+      const int x = cx + i, y = cy + j;
+      if (x < 0 || y < 0 || x >= img.cols || y >= img.rows) continue;
+      const std::optional<double> d =
+          MatchAlongRow(img, rimg, Eigen::Vector2d(x, y), d_target / 1.6, d_target * 1.6, kWindowPx, kMinNcc, nullptr);
+      if (!d) continue;
+      const double z = fb / *d;
+      points.push_back({Eigen::Vector3d((x - cu) * z / fx, (y - cv) * z / fy, z), img.at<float>(y, x)});
+    }
+  }
+  // The median depth of the points near the centre.
+  const auto centre_depth = [&]() {
+    std::vector<double> zs;
+    const double near_px = 2.5 * step;
+    for (const Point& pt : points) {
+      const double x = cu + fx * pt.p.x() / pt.p.z(), y = cv + fy * pt.p.y() / pt.p.z();
+      if (std::abs(x - cx) <= near_px && std::abs(y - cy) <= near_px) zs.push_back(pt.p.z());
+    }
+    if (zs.empty()) return range_m;
+    std::nth_element(zs.begin(), zs.begin() + static_cast<std::ptrdiff_t>(zs.size() / 2), zs.end());
+    return zs[zs.size() / 2];
+  };
+  // Only the target's own surface: the ground around it, seen from afar at
+  // a grazing angle, is smeared over metres per pixel in the original.
+  {
+    const double z = centre_depth(), tol = options_.surface_depth_tolerance * z;
+    points.erase(
+        std::remove_if(points.begin(), points.end(), [&](const Point& pt) { return std::abs(pt.p.z() - z) > tol; }),
+        points.end());
+  }
+  // Re-matched at full resolution near the level's disparity: the level's
+  // disparity is 2^level times coarser, and a depth error moves a point
+  // along this camera's ray, which the designation camera, far to the side
+  // of it at close range, sees as a shift.
+  if (level > 0) {
+    std::vector<Point> kept;
+    for (const Point& pt : points) {
+      const Eigen::Vector2d xl(cu + fx * pt.p.x() / pt.p.z(), cv + fy * pt.p.y() / pt.p.z());
+      const Eigen::Vector2d xf(ToFull(xl.x(), level), ToFull(xl.y(), level));
+      const double df = fb0 / pt.p.z();
+      const std::optional<double> d =
+          MatchAlongRow(pyramid_.front(), right_pyramid_.front(), xf, df - 1.5 * sl, df + 1.5 * sl,
+                        options_.stereo_window_px, options_.min_stereo_ncc, nullptr);
+      if (!d) continue;
+      const double z = fb0 / *d;
+      kept.push_back({Eigen::Vector3d((xl.x() - cu) * z / fx, (xl.y() - cv) * z / fy, z), pt.v});
+    }
+    points = std::move(kept);
+  }
+  if (points.size() < 30) return std::nullopt;
+
+  // 2. The pose orig_from_cur by Levenberg–Marquardt on the Huber cost of
+  // the intensity differences (occlusions: the view changes by tens of
+  // degrees), with a prior on the rotation. The start: the motion
+  // estimate's rotation, and the translation that puts the designated point
+  // where the affine result and this stereo see it (the chain of motion
+  // estimates drifts by decimetres; the target's own position does not).
+  {
+    const double z = centre_depth();
+    const Eigen::Vector3d p1((pixel.x() - cu0) * z / fx0, (pixel.y() - cv0) * z / fy0, z);
+    cur_from_orig->translation = p1 - cur_from_orig->rotation * origin_point_;
+  }
+  Rigid3d orig_from_cur = cur_from_orig->Inverse();
+  const Eigen::Quaterniond rotation_prior = orig_from_cur.rotation;
+  const double reach = original_disparity_half_;  // original px from the designated pixel
+  constexpr double kOcclusionPx = 0.75;           // disparity [px of the original]
+  const size_t n = points.size();
+  std::vector<double> v0(n), gx(n), gy(n), r(n), w(n);
+  std::vector<Eigen::Vector3d> q(n);
+  std::vector<char> valid(n);
+  double a = 1.0, b = 0.0;
+  const auto evaluate = [&](const Rigid3d& pose) {
+    size_t count = 0;
+    for (size_t k = 0; k < n; ++k) {
+      q[k] = pose * points[k].p;
+      valid[k] = 0;
+      if (!(q[k].z() > 1e-3)) continue;
+      const double x = cu0 + fx0 * q[k].x() / q[k].z(), y = cv0 + fy0 * q[k].y() / q[k].z();
+      if (std::abs(x - origin_.x()) > reach || std::abs(y - origin_.y()) > reach) continue;
+      // Hidden from the designation camera (behind what it saw there, by
+      // its own stereo), or inconsistent with it: not comparable.
+      const int mi = static_cast<int>(std::lround(x - origin_.x())) + original_disparity_half_;
+      const int mj = static_cast<int>(std::lround(y - origin_.y())) + original_disparity_half_;
+      if (mi >= 0 && mj >= 0 && mi < original_disparity_.cols && mj < original_disparity_.rows) {
+        const float dm = original_disparity_.at<float>(mj, mi);
+        if (!std::isnan(dm) && std::abs(fb0 / q[k].z() - dm) > kOcclusionPx) continue;
+      }
+      v0[k] = Sample(original_, x, y);
+      gx[k] = Sample(original_gx_, x, y);
+      gy[k] = Sample(original_gy_, x, y);
+      if (std::isnan(v0[k]) || std::isnan(gx[k]) || std::isnan(gy[k])) continue;
+      valid[k] = 1;
+      ++count;
+    }
+    return count;
+  };
+  // Gain and offset (original ≈ a · current + b) matching the weighted
+  // means and deviations at the current pose: in closed form, never free
+  // parameters (a free gain would shrink to 0 where the match is poor).
+  std::fill(w.begin(), w.end(), 1.0);
+  const auto fit_gain = [&]() {
+    double m0 = 0, m1 = 0, s0 = 0, s1 = 0, c = 0;
+    for (size_t k = 0; k < n; ++k) {
+      if (!valid[k]) continue;
+      m0 += w[k] * v0[k];
+      m1 += w[k] * points[k].v;
+      c += w[k];
+    }
+    m0 /= c;
+    m1 /= c;
+    for (size_t k = 0; k < n; ++k) {
+      if (!valid[k]) continue;
+      s0 += w[k] * (v0[k] - m0) * (v0[k] - m0);
+      s1 += w[k] * (points[k].v - m1) * (points[k].v - m1);
+    }
+    if (!(s1 > 0 && s0 > 0)) return false;
+    a = std::sqrt(s0 / s1);
+    b = m0 - a * m1;
+    return true;
+  };
+  const double prior_w = 1.0 / (options_.refine_rotation_sigma_rad * options_.refine_rotation_sigma_rad);
+  // The robust scale (MAD of the starting residuals, kept fixed so costs
+  // compare) and the Huber cost of a pose: the weighted residuals, a point
+  // leaving the original's template area costing as a 3σ outlier, plus the
+  // rotation prior. Leaves the residuals and weights of that pose.
+  if (evaluate(orig_from_cur) < 30 || !fit_gain()) return std::nullopt;
+  double sigma = 0.0;
+  {
+    std::vector<double> absr;
+    for (size_t k = 0; k < n; ++k) {
+      if (valid[k]) absr.push_back(std::abs(a * points[k].v + b - v0[k]));
+    }
+    std::nth_element(absr.begin(), absr.begin() + static_cast<std::ptrdiff_t>(absr.size() / 2), absr.end());
+    sigma = std::max(1.4826 * absr[absr.size() / 2], 0.5);
+  }
+  const double huber = 1.5 * sigma;
+  const auto rho = [huber](double x) {
+    return std::abs(x) <= huber ? 0.5 * x * x : huber * (std::abs(x) - 0.5 * huber);
+  };
+  const auto rotation_error = [&](const Rigid3d& pose) {
+    const Eigen::AngleAxisd off(pose.rotation * rotation_prior.inverse());
+    return Eigen::Vector3d(off.angle() * off.axis());
+  };
+  const auto cost = [&](const Rigid3d& pose) {
+    if (evaluate(pose) < 30 || !fit_gain()) return kInf;
+    double c = 0.0;
+    for (size_t k = 0; k < n; ++k) {
+      if (!valid[k]) {
+        c += rho(3.0 * sigma);
+        continue;
+      }
+      r[k] = a * points[k].v + b - v0[k];
+      w[k] = std::abs(r[k]) <= huber ? 1.0 : huber / std::abs(r[k]);
+      c += rho(r[k]);
+    }
+    return c + 0.5 * sigma * sigma * prior_w * rotation_error(pose).squaredNorm();
+  };
+  // Levenberg–Marquardt.
+  double current = cost(orig_from_cur);
+  if (!std::isfinite(current)) return std::nullopt;
+  double lambda = 1e-4;
+  bool converged = false;
+  for (int it = 0; it < 30 && !converged; ++it) {
+    Eigen::Matrix<double, 6, 6> h = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+    for (size_t k = 0; k < n; ++k) {
+      if (!valid[k]) continue;
+      const Eigen::Vector3d& p = q[k];
+      const double iz = 1.0 / p.z();
+      // d v0 / d p (through the projection), then d p / d(τ, ω) = [I | −[p]×].
+      const Eigen::Vector3d dv(gx[k] * fx0 * iz, gy[k] * fy0 * iz,
+                               -(gx[k] * fx0 * p.x() + gy[k] * fy0 * p.y()) * iz * iz);
+      Eigen::Matrix<double, 6, 1> jac;
+      jac.head<3>() = -dv;
+      jac.segment<3>(3) = -p.cross(dv);  // dv · (ω × p) = ω · (p × dv)
+      h += w[k] * jac * jac.transpose();
+      g += w[k] * r[k] * jac;
+    }
+    // The rotation prior, in the residuals' units (σ² / σ_ω²).
+    h.block<3, 3>(3, 3) += sigma * sigma * prior_w * Eigen::Matrix3d::Identity();
+    g.segment<3>(3) += sigma * sigma * prior_w * rotation_error(orig_from_cur);
+    bool improved = false;
+    for (int tries = 0; tries < 8 && !improved; ++tries) {
+      Eigen::Matrix<double, 6, 6> hd = h;
+      hd.diagonal() *= 1.0 + lambda;
+      const Eigen::Matrix<double, 6, 1> dx = -hd.ldlt().solve(g);
+      if (!dx.allFinite()) return std::nullopt;
+      const Eigen::Vector3d omega = dx.segment<3>(3);
+      const Eigen::Quaterniond dq(omega.norm() > 0 ? Eigen::AngleAxisd(omega.norm(), omega.normalized())
+                                                   : Eigen::AngleAxisd::Identity());
+      const Rigid3d trial(dq * orig_from_cur.rotation, dq * orig_from_cur.translation + dx.head<3>());
+      const double c = cost(trial);
+      // The update's largest image motion in the original [px].
+      const double moved = dx.head<3>().norm() * fx0 / std::max(origin_point_.z(), 1e-3) + omega.norm() * fx0;
+      if (c <= current) {
+        orig_from_cur = trial;
+        current = c;
+        lambda = std::max(lambda / 4.0, 1e-6);
+        improved = true;
+        converged = moved < 1e-2;
+      } else {
+        lambda *= 8.0;
+      }
+    }
+    if (!improved) converged = true;  // no step lowers the cost: a minimum
+  }
+  // The residuals and weights at the result, and the NCC of the aligned
+  // intensities with those weights.
+  current = cost(orig_from_cur);
+  if (!converged || !std::isfinite(current)) return std::nullopt;
+  Refined out;
+  {
+    std::vector<double> here;
+    std::vector<float> there, weights;
+    for (size_t k = 0; k < n; ++k) {
+      if (!valid[k]) continue;
+      here.push_back(points[k].v);
+      there.push_back(static_cast<float>(v0[k]));
+      weights.push_back(static_cast<float>(w[k]));
+    }
+    out.ncc = Ncc(here, there, weights);
+  }
+
+  // 3. Where the designated pixel lands: the pixel x1 of this image whose
+  // surface point the aligned pose maps onto the designated pixel. Around
+  // the estimate, a small full-resolution grid is triangulated (the finest
+  // stereo serves here: a depth error moves a point along this camera's
+  // ray, which the designation camera, far to the side of it at close
+  // range, sees as a shift), and x0(x1), each point's projection into the
+  // designation image, fitted by an affine map in x1 — regressed that way
+  // round, as x1 is exact and x0 carries the stereo error — on the
+  // designated point's own surface (the map jumps at a silhouette). The
+  // fit's x0 = origin is the new estimate, and the grid moves there.
+  constexpr int kFitHalf = 8, kFitStep = 2;  // full-resolution px
+  constexpr double kFitSigma = 4.0;          // Gaussian weight [full-resolution px]
+  constexpr double kFitOutlierPx = 0.3;      // Huber threshold in the original [px]
+  const double d_surface = fb0 / std::max(range_m, 1e-3);
+  struct Near {
+    Eigen::Vector2d x1, x0;  // pixel here; its projection in the original, less origin
+    double z;
+  };
+  Eigen::Vector2d estimate = pixel;
+  bool solved = false;
+  for (int round = 0; round < 8; ++round) {
+    std::vector<Near> cands;
+    for (int j = -kFitHalf; j <= kFitHalf; j += kFitStep) {
+      for (int i = -kFitHalf; i <= kFitHalf; i += kFitStep) {
+        const Eigen::Vector2d x1 = estimate + Eigen::Vector2d(i, j);
+        const std::optional<double> d =
+            MatchAlongRow(pyramid_.front(), right_pyramid_.front(), x1, d_surface / 1.3, d_surface * 1.3,
+                          options_.stereo_window_px, options_.min_stereo_ncc, nullptr);
+        if (!d) continue;
+        const double z = fb0 / *d;
+        const Eigen::Vector3d p0 =
+            orig_from_cur * Eigen::Vector3d((x1.x() - cu0) * z / fx0, (x1.y() - cv0) * z / fy0, z);
+        if (!(p0.z() > 1e-3)) continue;
+        cands.push_back({x1, Eigen::Vector2d(cu0 + fx0 * p0.x() / p0.z(), cv0 + fy0 * p0.y() / p0.z()) - origin_, z});
+      }
+    }
+    if (cands.size() < 6) return std::nullopt;
+    // The surface: the median depth of the five candidates nearest the estimate.
+    std::vector<std::pair<double, double>> by_distance;
+    for (const Near& m : cands) by_distance.emplace_back((m.x1 - estimate).squaredNorm(), m.z);
+    std::partial_sort(by_distance.begin(), by_distance.begin() + 5, by_distance.end());
+    std::array<double, 5> zs{};
+    for (size_t k = 0; k < zs.size(); ++k) zs[k] = by_distance[k].second;
+    std::nth_element(zs.begin(), zs.begin() + 2, zs.end());
+    const double z_surface = zs[2];
+    const double z_tol = options_.surface_depth_tolerance * z_surface;
+    // Weighted least squares of x0 = B (x1 − estimate) + e, with Huber
+    // reweighting on the residuals (a bad match lands far off in x0).
+    std::vector<double> huber_w(cands.size(), 1.0);
+    Eigen::Matrix<double, 3, 2> sol = Eigen::Matrix<double, 3, 2>::Zero();
+    for (int pass = 0; pass < 3; ++pass) {
+      Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
+      Eigen::Matrix<double, 3, 2> atb = Eigen::Matrix<double, 3, 2>::Zero();
+      int used = 0;
+      for (size_t k = 0; k < cands.size(); ++k) {
+        const Near& m = cands[k];
+        if (std::abs(m.z - z_surface) > z_tol) continue;
+        const Eigen::Vector2d d = m.x1 - estimate;
+        const double wk = huber_w[k] * std::exp(-0.5 * d.squaredNorm() / (kFitSigma * kFitSigma));
+        ++used;
+        const Eigen::Vector3d row(d.x(), d.y(), 1.0);
+        ata += wk * row * row.transpose();
+        atb += wk * row * m.x0.transpose();
+      }
+      if (used < 6) return std::nullopt;
+      Eigen::FullPivLU<Eigen::Matrix3d> lu(ata);
+      if (!lu.isInvertible()) return std::nullopt;
+      sol = lu.solve(atb);
+      for (size_t k = 0; k < cands.size(); ++k) {
+        const Eigen::Vector2d d = cands[k].x1 - estimate;
+        const double res = (cands[k].x0 - (sol.topRows<2>().transpose() * d + sol.row(2).transpose())).norm();
+        huber_w[k] = res <= kFitOutlierPx ? 1.0 : kFitOutlierPx / res;
+      }
+    }
+    const Eigen::Matrix2d dx0_dx1 = sol.topRows<2>().transpose();
+    if (!(std::abs(dx0_dx1.determinant()) > 1e-12)) return std::nullopt;
+    const Eigen::Vector2d move = -dx0_dx1.inverse() * sol.row(2).transpose();
+    if (!move.allFinite()) return std::nullopt;
+    estimate += move;
+    if (move.norm() < 0.05) {
+      solved = true;
+      break;
+    }
+  }
+  if (!solved) return std::nullopt;
+  out.pixel = estimate;
+  *cur_from_orig = orig_from_cur.Inverse();
+  return out;
+}
+
 TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, const Rigid3d& cur_from_prev) {
   if (!designated()) throw Error("TargetTracker", "Update", "a designated target (call Designate first)");
   if (left.empty() || right.empty() || left.type() != CV_8UC1 || right.size() != left.size()) {
@@ -459,7 +842,7 @@ TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, con
     state_ = s;
     return s;
   }
-  BuildPyramid(left);
+  BuildPyramid(left, &pyramid_);
 
   // 1. Predicted warp: the previous one, scaled by the range change about
   // the predicted pixel.
@@ -566,7 +949,26 @@ TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, con
     if (!original_ok) s.fallbacks.push_back("coarse match unconfirmed");
   }
   // Where the original templates put the target (or the prediction).
-  const Warp full = original_ok ? WarpToFull(wl, level) : w;
+  Warp full = original_ok ? WarpToFull(wl, level) : w;
+  // 3a. The 3D refinement, from the affine result (or the prediction, when
+  // no template matched: the refinement's own checks then decide).
+  motion_from_orig_ = cur_from_prev * motion_from_orig_;
+  if (options_.refine_3d) {
+    BuildPyramid(right, &right_pyramid_);
+    const double sc = WarpScale(full);
+    const int rl = std::clamp(static_cast<int>(std::floor(std::log2(std::max(sc, 1.0)))), 0,
+                              static_cast<int>(std::min(pyramid_.size(), right_pyramid_.size())) - 1);
+    Rigid3d pose = motion_from_orig_;
+    const std::optional<Refined> refined = Refine3d(full.col(2), p_pred.z(), sc, rl, &pose);
+    if (refined && refined->ncc >= options_.refine_min_ncc &&
+        (refined->pixel - full.col(2)).norm() <= options_.refine_max_shift_px * std::ldexp(1.0, rl)) {
+      full.col(2) = refined->pixel;
+      cur_from_orig_ = pose;
+      original_ok = true;
+    } else {
+      s.fallbacks.push_back("3d refinement");
+    }
+  }
   const Eigen::Vector2d original_pixel = full.col(2);
   // 3b. The recent template: the last image's patch around the last
   // tracked point, aligned at full resolution from where the original's

@@ -30,6 +30,21 @@
 //     (fallback "affine level K"); a coarse peak no level confirms is
 //     trusted only within search_radius_px of the prediction (else fallback
 //     "coarse match unconfirmed": the prediction stands).
+//  3a. 3D refinement (refine_3d). Stereo triangulates the target's
+//     neighbourhood in this image (on the pyramid level of matching scale,
+//     each point re-matched at full resolution), and the 6-DoF pose between
+//     this camera and the designation camera is the one under which those
+//     points' intensities best match the ORIGINAL image (Levenberg–Marquardt
+//     on a Huber cost with gain and offset; points the designation camera
+//     could not see, by its own stereo, are left out; the rotation's prior
+//     is the motion estimate, the translation starts where the affine result
+//     puts the target). The tracked pixel is then the one whose surface
+//     point that pose maps onto the designated pixel (from a full-resolution
+//     stereo grid around it). Unlike an affine map of the image, this
+//     follows a curved face that turns from side-on to seen from above. Not
+//     converged, below refine_min_ncc or more than refine_max_shift_px
+//     (pyramid-level px) from the affine result: that result stands
+//     (fallback "3d refinement").
 //  4. Stereo verification. The tracked point is matched along its row in
 //     the right image (NCC, sub-pixel) and triangulated; a 3D point farther
 //     from the prediction than its error bound, or no match, keeps the
@@ -95,6 +110,25 @@ struct TargetTrackerOptions {
   double prediction_error_abs_m = 0.05;
   double prediction_error_rel = 0.03;
   double verify_sigmas = 3.0;
+  // 3D refinement (after the affine levels): the target's neighbourhood in
+  // this image, triangulated by stereo on the pyramid level of matching
+  // scale, is aligned photometrically with the ORIGINAL image over the 6-DoF
+  // pose between the two cameras, and the designated pixel carried through
+  // that 3D mapping; the curved, tilting surface an affine map cannot follow.
+  bool refine_3d = true;
+  // At most this many points in the alignment (a grid of the level's
+  // pixels), >= 50.
+  int refine_points = 900;
+  // The prior on the rotation between the designation and this camera
+  // from the motion estimate [rad], > 0: a small patch barely separates a
+  // rotation from a sideways translation.
+  double refine_rotation_sigma_rad = 0.03;
+  // The refined pixel may lie at most this many pixels of the pyramid level
+  // from the affine result (> 0), and the alignment's final NCC must reach
+  // refine_min_ncc, in (-1, 1): lower than min_affine_ncc, as it compares
+  // the far side-on view with a close one from above.
+  double refine_max_shift_px = 4.0;
+  double refine_min_ncc = 0.5;
   // Throws OptionError("TargetTrackerOptions", field, expectation).
   void Check() const;
 };
@@ -144,6 +178,9 @@ class TargetTracker {
   TargetState Update(const cv::Mat& left, const cv::Mat& right, const Rigid3d& cur_from_prev);
 
   const TargetState& state() const { return state_; }
+  // The designation camera's frame in the camera of the last accepted 3D
+  // refinement (identity before the first).
+  const Rigid3d& current_from_designation() const { return cur_from_orig_; }
   bool designated() const { return !templates_.empty(); }
   const RectifiedGeometry& geometry() const { return geometry_; }
 
@@ -166,12 +203,25 @@ class TargetTracker {
   std::optional<Eigen::Vector3d> StereoMatch(const cv::Mat& left, const cv::Mat& right, const Eigen::Vector2d& pixel,
                                              double d_min, double d_max, int window_px, double min_ncc,
                                              double* score) const;
-  void BuildPyramid(const cv::Mat& left);
+  // 8-bit image -> CV_32F pyramid, halved per level down to 64 px.
+  static void BuildPyramid(const cv::Mat& image, std::vector<cv::Mat>* pyramid);
   // 1 for the offsets within ±half of `pixel` whose stereo disparity is
   // within the surface tolerance of d0, else 0 (all 1 when few are).
   std::vector<float> SurfaceMask(const cv::Mat& left, const cv::Mat& right, const Eigen::Vector2d& pixel, int half,
                                  double d0) const;
   bool AlignLevel(const Template& t, const cv::Mat& image, Eigen::Matrix<double, 2, 3>* warp, double* ncc) const;
+  // The 3D refinement of `pixel` (full resolution) on pyramid level `level`
+  // (`range_m`: the predicted range; `scale`: image px per original px at
+  // the target). `cur_from_orig` (in: the motion estimate, whose rotation
+  // is the prior; out: the aligned pose) maps the designation camera's
+  // frame into this one. Nothing when too few points triangulate or the
+  // alignment does not converge.
+  struct Refined {
+    Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
+    double ncc = 0.0;  // of the aligned intensities, robust weights
+  };
+  std::optional<Refined> Refine3d(const Eigen::Vector2d& pixel, double range_m, double scale, int level,
+                                  Rigid3d* cur_from_orig) const;
   double PredictionBound(const Eigen::Vector3d& p) const;
 
   RectifiedGeometry geometry_;
@@ -180,9 +230,18 @@ class TargetTracker {
   // Warp of the original image's template coordinates (relative to the
   // designated pixel) into the current full-resolution image.
   Eigen::Matrix<double, 2, 3> warp_ = Eigen::Matrix<double, 2, 3>::Zero();
-  std::vector<cv::Mat> pyramid_;  // current left image, CV_32F, halved per level
-  cv::Mat original_;              // designation image, CV_32F
-  cv::Mat previous_;              // the last tracked image, CV_32F
+  std::vector<cv::Mat> pyramid_;        // current left image, CV_32F, halved per level
+  std::vector<cv::Mat> right_pyramid_;  // current right image, as pyramid_ (3D refinement only)
+  cv::Mat original_gx_, original_gy_;   // central-difference gradients of original_
+  // Disparities of the designation image within ±original_disparity_half_
+  // of the designated pixel (NaN: no match).
+  cv::Mat original_disparity_;
+  int original_disparity_half_ = 0;
+  Eigen::Vector3d origin_point_ = Eigen::Vector3d::Zero();  // the designated point, designation camera frame
+  Rigid3d cur_from_orig_;                                   // the last accepted 3D refinement's pose
+  Rigid3d motion_from_orig_;  // the chain of motion estimates alone (the refinement's prior)
+  cv::Mat original_;          // designation image, CV_32F
+  cv::Mat previous_;          // the last tracked image, CV_32F
   Eigen::Vector2d previous_pixel_ = Eigen::Vector2d::Zero();
   std::vector<float> previous_mask_;
   Eigen::Vector2d origin_ = Eigen::Vector2d::Zero();  // designated pixel

@@ -1,15 +1,17 @@
 #include "traverse/tracking/target_tracker.h"
 
+#include <gtest/gtest.h>
+
+#include <algorithm>
 #include <cmath>
 #include <memory>
-
-#include <gtest/gtest.h>
 
 #include "test_support.h"
 #include "traverse/sim/baked_surface.h"
 #include "traverse/sim/render.h"
 #include "traverse/sim/scenario.h"
 #include "traverse/sim/simulate.h"
+#include "traverse/util/check.h"
 
 namespace traverse {
 namespace {
@@ -45,23 +47,16 @@ class Approach {
     }
     left_ = &scenario_.cameras[0];
     right_ = &scenario_.cameras[1];
-    // The designation: the pixel where the first left image shows the
-    // middle of the rock's face (inside the rock's image, not on its
-    // silhouette). The designated surface point is what that pixel shows:
-    // its ground-truth depth back-projected gives the ground position, and
-    // the surface there (exact, not the renderer's level of detail, whose
-    // heights differ by millimetres) the point.
+    // The designation as the simulator makes it: the pixel deepest inside
+    // the rock's image in the first left image, and the surface point it
+    // shows.
     const Rigid3d cam0 = SiteFromCamera(*left_, 0);
-    const Eigen::Vector3d top = world_->placed_rock_surface().RockTop(0);
-    const Eigen::Vector3d aim = cam0.Inverse() * Eigen::Vector3d(top.x(), top.y(), top.z() - 0.03);
-    const std::optional<Eigen::Vector2d> px = left_->intrinsics.Project(aim);
-    designation_ = px->array().round();
     const sim::RenderOptions ro = sim::FrameRenderOptions(scenario_, 600.0, 0, 0, 2);
     const cv::Mat depth = sim::Render(*baked_, left_->intrinsics, cam0, scenario_.lighting, ro).depth;
-    const double z = depth.at<float>(static_cast<int>(designation_.y()), static_cast<int>(designation_.x()));
-    const Eigen::Vector3d ray = left_->intrinsics.Unproject(designation_);
-    const Eigen::Vector3d q = cam0 * (ray / ray.z() * z);
-    target_ = Eigen::Vector3d(q.x(), q.y(), world_->surface().Height(q.x(), q.y()));
+    const std::optional<SimulatedWorld::Designation> d = world_->DesignateTarget(left_->intrinsics, cam0, depth);
+    TRV_CHECK(d.has_value()) << "the target rock in the first image";
+    designation_ = d->pixel;
+    target_ = d->point_in_site;
   }
   const Eigen::Vector2d& designation() const { return designation_; }
   size_t size() const { return world_->geometry().frame_times.size(); }
@@ -78,7 +73,11 @@ class Approach {
   // The designated point in the left camera at frame i.
   Eigen::Vector3d TruePoint(size_t i) const { return SiteFromCamera(*left_, i).Inverse() * target_; }
   // Left camera motion from frame i-1 to frame i, from the truth.
-  Rigid3d CurFromPrev(size_t i) const { return SiteFromCamera(*left_, i).Inverse() * SiteFromCamera(*left_, i - 1); }
+  Rigid3d CurFromPrev(size_t i) const { return CurFromPrev(i - 1, i); }
+  // From frame i to frame j.
+  Rigid3d CurFromPrev(size_t i, size_t j) const {
+    return SiteFromCamera(*left_, j).Inverse() * SiteFromCamera(*left_, i);
+  }
   RectifiedGeometry Geometry() const {
     const PinholeCamera& k = left_->intrinsics;
     const double b = (right_->head_from_camera.translation - left_->head_from_camera.translation).norm();
@@ -101,9 +100,11 @@ TEST(TargetTracker, DesignationTriangulatesTheSurfacePoint) {
   const Approach a("320x240", 2);
   TargetTracker tracker(a.Geometry());
   const Eigen::Vector3d truth = a.TruePoint(0);
-  // (The renderer's level of detail puts the surface a millimetre or so off
-  // the exact one at 10 m: a tenth of a pixel.)
-  EXPECT_LT((tracker.Project(truth) - a.designation()).norm(), 0.25);
+  // The designated point is where the pixel's texture lies, at the exact
+  // surface's height; the renderer's level of detail at 10 m (cells of
+  // ~2.6 cm at 320x240) puts the rendered face up to a centimetre off it:
+  // under half a pixel.
+  EXPECT_LT((tracker.Project(truth) - a.designation()).norm(), 0.5);
   const TargetState s = tracker.Designate(a.Left(0), a.Right(0), a.designation());
   EXPECT_EQ(s.status, TargetStatus::kTracked);
   // ~10 m away with a 0.2 m baseline: depth to a few percent.
@@ -163,6 +164,44 @@ TEST(TargetTracker, FollowsTheDesignatedPointOnTheApproach) {
   EXPECT_LT(final_px, 0.5 * predicted_px);  // the image, not the motion estimate, holds the target
   EXPECT_LT(max_px, 3.0);
   EXPECT_LT((s.point - truth).norm(), 0.05 * truth.z());
+}
+
+// Closer in (10 m to 2.7 m), where the rock's face turns from side-on to
+// seen from above: views 15 stops apart, the motion between them corrupted
+// as dead reckoning would (5 % long, 0.3° of heading). The 3D refinement
+// holds the designated point where the affine templates alone, fitting a
+// plane to a curved, tilting face, drift.
+TEST(TargetTracker, The3dRefinementFollowsTheTiltingFace) {
+  const Approach a("640x480", 61, cv::Rect(190, 100, 320, 256));
+  const std::vector<size_t> frames = {0, 15, 30, 45, 55, 60};
+  std::vector<cv::Mat> left, right;
+  for (const size_t i : frames) {
+    left.push_back(a.Left(i));
+    right.push_back(a.Right(i));
+  }
+  const auto run = [&](bool refine) {
+    TargetTrackerOptions o;
+    o.refine_3d = refine;
+    TargetTracker tracker(a.Geometry(), o);
+    tracker.Designate(left[0], right[0], a.designation());
+    std::vector<double> errors;
+    for (size_t k = 1; k < frames.size(); ++k) {
+      Rigid3d motion = a.CurFromPrev(frames[k - 1], frames[k]);
+      motion.translation *= 1.05;
+      motion = Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(0.3 * M_PI / 180, Eigen::Vector3d::UnitY())),
+                       Eigen::Vector3d::Zero()) *
+               motion;
+      const TargetState s = tracker.Update(left[k], right[k], motion);
+      EXPECT_EQ(s.status, TargetStatus::kTracked) << "frame " << frames[k];
+      errors.push_back((s.pixel - tracker.Project(a.TruePoint(frames[k]))).norm());
+    }
+    return errors;
+  };
+  const std::vector<double> refined = run(true), affine = run(false);
+  // Measured: 0.5, 0.4, 1.4, 1.5, 2.0 px refined; 0.6, 1.1, 1.3, 2.7, 4.7 px
+  // with the affine templates alone (at 2.7 m a pixel is 3.5 mm).
+  EXPECT_LT(*std::max_element(refined.begin(), refined.end()), 2.5);
+  EXPECT_LT(refined.back(), 0.6 * affine.back());
 }
 
 }  // namespace

@@ -1,14 +1,14 @@
 #include "traverse/tracking/track_runner.h"
 
+#include <fmt/format.h>
+
 #include <chrono>
 #include <cmath>
-
-#include <fmt/format.h>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/tracking.hpp>
 
-#include "traverse/odometry/dead_reckoning.h"
 #include "traverse/io/image_file.h"
+#include "traverse/odometry/dead_reckoning.h"
 #include "traverse/odometry/image_source.h"
 #include "traverse/util/error.h"
 
@@ -98,6 +98,8 @@ void TrackRunOptions::Bind(OptionsBinder& b) {
   b.Add("min-ncc", &target.min_ncc, "min_ncc", "accept the coarse NCC peak from this score");
   b.Add("recent-template", &target.recent_template_px, "recent_template_px",
         "largest side of the last image's template [px] (0: original templates only)");
+  b.Add("refine-3d", &target.refine_3d, "refine_3d",
+        "align the target's stereo-triangulated neighbourhood with the designation image over the 6-DoF pose");
 }
 
 void TrackRunOptions::Check() const {
