@@ -6,14 +6,14 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "cli_support.h"
 #include "test_support.h"
 #include "traverse/io/csv.h"
+#include "traverse/util/atomic_file.h"
 #include "traverse/util/text.h"
 
 namespace traverse {
@@ -99,6 +99,24 @@ TEST(CliTrack, BadDesignationsAreOneLineAndExitTwo) {
     EXPECT_EQ(r.err.rfind(c.message, 0), 0u) << r.err;
     EXPECT_FALSE(fs::exists(dir.path() / "ws" / "track.json")) << c.message;
   }
+}
+
+// A designation from dataset.json that cannot be tracked names the manifest's
+// field, not an option the user never gave.
+TEST(CliTrack, ADatasetDesignationOnTheSkyNamesTheManifest) {
+  testing::TempDir dir;
+  const fs::path sim = dir.path() / "sim";
+  fs::copy(Approach(), sim, fs::copy_options::recursive);
+  nlohmann::json manifest = ReadJson(sim / "dataset.json");
+  manifest["target"]["pixel"] = {240.0, 40.0};
+  WriteFileAtomic(sim / "dataset.json", manifest.dump(2));
+  const auto r = RunCli({"track", sim.string(), "--out", (dir.path() / "ws").string()});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_EQ(testing::CountLines(r.err), 1) << r.err;
+  const std::string expected = "traverse track: error: " + (sim / "dataset.json").string() +
+                               ": target.pixel: expected a point with a stereo match";
+  EXPECT_EQ(r.err.rfind(expected, 0), 0u) << r.err;
+  EXPECT_FALSE(fs::exists(dir.path() / "ws" / "track.json"));
 }
 
 }  // namespace

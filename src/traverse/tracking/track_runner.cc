@@ -116,7 +116,7 @@ std::optional<Designation> DatasetDesignation(const Dataset& ds) {
                 "the stereo pair's left camera" + (ds.stereo ? " '" + ds.stereo->left + "'" : std::string()) +
                     ", got '" + ds.target->camera + "'");
   }
-  return Designation{ds.target->frame, ds.target->pixel};
+  return Designation{ds.target->frame, ds.target->pixel, manifest, "target.pixel"};
 }
 
 TrackReport RunTracking(const Dataset& ds, const Designation& designation, const TrackRunOptions& options,
@@ -176,7 +176,16 @@ TrackReport RunTracking(const Dataset& ds, const Designation& designation, const
   if (!pair.problem.empty()) throw Error(manifest, "frames", "a readable designation frame: " + pair.problem);
   source.Rectify(&pair);
   const Eigen::Vector2d rect_pixel = map.ToRect(designation.pixel);
-  TargetState state = tracker.Designate(pair.left, pair.right, rect_pixel);
+  TargetState state;
+  try {
+    state = tracker.Designate(pair.left, pair.right, rect_pixel);
+  } catch (const OptionError&) {
+    throw;
+  } catch (const Error& e) {
+    // The tracker names --target; the pixel may have come from dataset.json.
+    if (e.file() != "--target" || designation.file == "--target") throw;
+    throw Error(designation.file, designation.field, e.expectation());
+  }
   if (options.tracker != TrackerKind::kTraverse) {
     box.emplace(options.tracker, pair.left, rect_pixel, options.target.template_sizes_px.front());
   }

@@ -52,6 +52,10 @@ struct TrackRunOptions {
 struct Designation {
   int64_t frame = 0;
   Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
+  // Where the pixel came from, as a refused designation names it: the
+  // option (file "--target", no field) or the manifest's "target.pixel".
+  std::string file = "--target";
+  std::string field;
 };
 
 struct TrackFrame {
