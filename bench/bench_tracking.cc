@@ -2,7 +2,10 @@
 // stereo pair of the simulated target approach at 1024x768: prediction, NCC
 // search, the affine templates, the recent template and stereo verification
 // of one target; and of several independent targets updated in parallel
-// (one tracker per target, one thread each).
+// (one tracker per target, one thread each). And of the monocular landmark
+// tracker (tracking/landmark_tracker.h) on the same left images: one
+// landmark, and four landmarks on 1, 2 or 4 threads (one task each), two
+// stops after designation and near the end of the approach.
 //
 //   ./bench_tracking
 #include <benchmark/benchmark.h>
@@ -15,6 +18,7 @@
 #include "traverse/sim/render.h"
 #include "traverse/sim/scenario.h"
 #include "traverse/sim/simulate.h"
+#include "traverse/tracking/landmark_tracker.h"
 #include "traverse/tracking/target_tracker.h"
 
 namespace traverse {
@@ -108,6 +112,99 @@ void BM_TrackerUpdateParallel(benchmark::State& state) {
       benchmark::Counter(static_cast<double>(state.iterations() * n), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_TrackerUpdateParallel)->Arg(1)->Arg(2)->Arg(4)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// The left mast image 8 m from the target (frame 11, the designation) and
+// two later ones: two stops on (frame 13) and near the end of the approach
+// (frame 61), each with the target's true growth since the designation
+// (its depth ratio) and its true image motion (what the caller passes as
+// scale and shift_px).
+struct LandmarkFrames {
+  cv::Mat first;
+  std::vector<cv::Mat> later;
+  std::vector<double> scale;
+  std::vector<Eigen::Vector2d> shift;
+  Eigen::Vector2d target;
+};
+
+const LandmarkFrames& LandmarkImages() {
+  static const LandmarkFrames frames = [] {
+    sim::ScenarioOverrides o;
+    o.resolution = "1024x768";
+    o.max_frames = 62;
+    const sim::Scenario s = sim::MakeScenario("target-approach", o);
+    const sim::SimulatedWorld world(s);
+    const sim::BakedSurface baked(world.surface());
+    const sim::ScenarioGeometry& g = world.geometry();
+    const PinholeCamera& k = s.cameras[0].intrinsics;
+    const auto pose = [&](size_t i) {
+      return world.SiteFromCamera(s.cameras[0], g.site_from_rover[i].pose, g.mast_azimuth_rad[i], g.mast_elevation_rad[i]);
+    };
+    const auto image = [&](size_t i) {
+      return sim::Render(baked, k, pose(i), s.lighting, sim::FrameRenderOptions(s, 600.0, static_cast<int64_t>(i), 0, 2))
+          .image;
+    };
+    const Eigen::Vector3d top = world.placed_rock_surface().RockTop(0);
+    const Eigen::Vector3d point(top.x(), top.y(), top.z() - 0.03);
+    LandmarkFrames f;
+    f.first = image(11);
+    f.target = *k.Project(pose(11).Inverse() * point);
+    for (const size_t i : {13, 61}) {
+      f.later.push_back(image(i));
+      f.scale.push_back((pose(11).Inverse() * point).z() / (pose(i).Inverse() * point).z());
+      f.shift.push_back(*k.Project(pose(i).Inverse() * point) - f.target);
+    }
+    return f;
+  }();
+  return frames;
+}
+
+// n landmarks on the target rock around the target point (3 px apart, so
+// each template stays on the rock).
+std::vector<Eigen::Vector2d> Landmarks(const LandmarkFrames& f, int n) {
+  std::vector<Eigen::Vector2d> out;
+  for (int k = 0; k < n; ++k) out.push_back(f.target + Eigen::Vector2d(3.0 * (k % 2) - 1.5, 3.0 * (k / 2) - 1.5));
+  return out;
+}
+
+// range(0): 0 two stops after the designation (scale 1.07), 1 near the end
+// of the approach (scale ~3: a wider window to prefilter and reduce).
+void BM_LandmarkUpdate(benchmark::State& state) {
+  const LandmarkFrames& f = LandmarkImages();
+  const auto later = static_cast<size_t>(state.range(0));
+  LandmarkTracker tracker;
+  for (auto _ : state) {
+    state.PauseTiming();
+    tracker.Designate(f.first, Landmarks(f, 1));
+    state.ResumeTiming();
+    benchmark::DoNotOptimize(tracker.Update(f.later[later], f.scale[later], f.shift[later]));
+  }
+  state.counters["scale"] = f.scale[later];
+  state.counters["tracked"] = tracker.num_tracked();
+  state.counters["updates_per_s"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_LandmarkUpdate)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// Four landmarks on range(1) threads (one task per landmark); range(0) as above.
+void BM_LandmarkUpdateThreads(benchmark::State& state) {
+  const LandmarkFrames& f = LandmarkImages();
+  const auto later = static_cast<size_t>(state.range(0));
+  LandmarkTrackerOptions o;
+  o.num_threads = static_cast<int>(state.range(1));
+  LandmarkTracker tracker(o);
+  for (auto _ : state) {
+    state.PauseTiming();
+    tracker.Designate(f.first, Landmarks(f, 4));
+    state.ResumeTiming();
+    benchmark::DoNotOptimize(tracker.Update(f.later[later], f.scale[later], f.shift[later]));
+  }
+  state.counters["tracked"] = tracker.num_tracked();
+  state.counters["landmark_updates_per_s"] =
+      benchmark::Counter(static_cast<double>(state.iterations() * 4), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_LandmarkUpdateThreads)
+    ->ArgsProduct({{0, 1}, {1, 2, 4}})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 }  // namespace
 }  // namespace traverse
