@@ -17,7 +17,8 @@
 //     replaced, so the track cannot drift the way a template updated from
 //     the last image does: Matthews, Ishikawa & Baker, "The template update
 //     problem", PAMI 2004) is compared with the current image resampled by
-//     1 / scale around the landmark's last position (cv::warpAffine after a
+//     1 / scale around the landmark's last position plus the caller's
+//     shift, or the caller's prediction (UpdateAt) (cv::warpAffine after a
 //     Gaussian prefilter against aliasing). Matching a reduced image to the
 //     fixed template instead of an enlarged template to the image keeps the
 //     cost per update constant while the landmark grows eightfold on an
@@ -25,7 +26,7 @@
 //     at hardly moves (its image offset from the principal point grows with
 //     the scale), so a small search window suffices.
 //  2. Normalised cross-correlation (cv::matchTemplate, TM_CCOEFF_NORMED)
-//     over search_radius_px reduced pixels around the last position; the
+//     over search_radius_px reduced pixels around that position; the
 //     peak is refined to sub-pixel by a parabola through it and its two
 //     neighbours along each axis, on a window resampled around the
 //     estimate until the correction is below 0.02 px (at most three
