@@ -1,6 +1,8 @@
 #include "traverse/tracking/landmark_tracker.h"
 
 #include <algorithm>
+#include <atomic>
+#include <exception>
 #include <cmath>
 #include <future>
 #include <limits>
@@ -76,7 +78,8 @@ const char* LandmarkStatusName(LandmarkStatus status) {
 LandmarkTracker::LandmarkTracker(const LandmarkTrackerOptions& options) : options_(options) {
   options_.Check();
   const int threads = ResolveThreadCount(options_.num_threads);
-  if (threads > 1) pool_ = std::make_unique<ThreadPool>(threads);
+  // The calling thread works too: threads − 1 helpers.
+  if (threads > 1) pool_ = std::make_unique<ThreadPool>(threads - 1);
 }
 
 LandmarkTracker::~LandmarkTracker() = default;
@@ -272,15 +275,27 @@ const std::vector<LandmarkState>& LandmarkTracker::UpdateAt(const cv::Mat& image
   if (!pool_ || states_.size() == 1) {
     for (size_t k = 0; k < states_.size(); ++k) UpdateOne(k, image, scale, predicted[k]);
   } else {
-    // One task per landmark; each writes only its own state.
+    // One task per landmark, taken in turn by the calling thread and the
+    // helpers; each writes only its own landmark's state, so which thread
+    // runs it does not matter. A helper that is slow to wake (a busy
+    // machine) leaves its share to the others instead of holding them up.
+    std::atomic<size_t> next{0};
+    const auto work = [&] {
+      for (size_t k = next++; k < states_.size(); k = next++) UpdateOne(k, image, scale, predicted[k]);
+    };
+    const size_t helpers = std::min(static_cast<size_t>(pool_->num_threads()), states_.size() - 1);
     std::vector<std::future<void>> tasks;
-    tasks.reserve(states_.size());
-    for (size_t k = 0; k < states_.size(); ++k) {
-      tasks.push_back(
-          pool_->Submit([this, k, &image, scale, &predicted] { UpdateOne(k, image, scale, predicted[k]); }));
+    tasks.reserve(helpers);
+    for (size_t t = 0; t < helpers; ++t) tasks.push_back(pool_->Submit(work));
+    std::exception_ptr failure;
+    try {
+      work();
+    } catch (...) {
+      failure = std::current_exception();
     }
-    for (std::future<void>& t : tasks) t.wait();
-    for (std::future<void>& t : tasks) t.get();  // rethrows the first failure, after all have finished
+    for (std::future<void>& t : tasks) t.wait();  // the helpers use this frame's locals
+    if (failure) std::rethrow_exception(failure);
+    for (std::future<void>& t : tasks) t.get();  // rethrows a helper's failure
   }
   return states_;
 }

@@ -10,9 +10,9 @@
 //     const std::vector<LandmarkState>& s = tracker.Update(image, scale);
 //     if (s[k].status == LandmarkStatus::kLost) ...  // lost from here on: never invented afterwards
 //
-// Per landmark and image (one task per landmark, on num_threads threads;
-// the landmarks share nothing, so the results do not depend on the thread
-// count):
+// Per landmark and image (one task per landmark, taken in turn by the
+// calling thread and num_threads − 1 helpers; the landmarks share nothing,
+// so the results do not depend on the thread count):
 //  1. The ORIGINAL template (cut once from the designation image, never
 //     replaced, so the track cannot drift the way a template updated from
 //     the last image does: Matthews, Ishikawa & Baker, "The template update
@@ -64,8 +64,9 @@ struct LandmarkTrackerOptions {
   // Designation: the template's intensity standard deviation must reach
   // this [DN] (a textureless patch cannot be tracked), > 0.
   double min_texture_dn = 3.0;
-  // Threads updating the landmarks (one task per landmark); <= 0: the
-  // hardware concurrency. The results do not depend on it.
+  // Threads updating the landmarks, the caller's included (one task per
+  // landmark); <= 0: the hardware concurrency. The results do not depend
+  // on it.
   int num_threads = 1;
   // Throws OptionError("LandmarkTrackerOptions", field, expectation).
   void Check() const;
@@ -99,10 +100,10 @@ class LandmarkTracker {
   LandmarkTracker& operator=(LandmarkTracker&&) noexcept;
 
   // Designates `pixels` of `image` (8-bit grey), at least one, replacing
-  // any earlier designation. Throws Error("--landmarks", "landmark K", ...)
-  // (K from 1, in the order given) when a landmark cannot be tracked:
-  // outside the image, too close to its border for the template, or a
-  // textureless patch (sky, shadow, sand).
+  // any earlier designation (which stands if this one fails). Throws
+  // Error("--landmarks", "landmark K", ...) (K from 1, in the order given)
+  // when a landmark cannot be tracked: outside the image, too close to its
+  // border for the template, or a textureless patch (sky, shadow, sand).
   const std::vector<LandmarkState>& Designate(const cv::Mat& image, const std::vector<Eigen::Vector2d>& pixels);
 
   // One image (8-bit grey, the designation image's size). `scale` is the
@@ -143,7 +144,7 @@ class LandmarkTracker {
   std::vector<LandmarkState> states_;
   cv::Size image_size_;
   int updates_ = 0;
-  std::unique_ptr<ThreadPool> pool_;  // null for one thread
+  std::unique_ptr<ThreadPool> pool_;  // num_threads − 1 helpers; null for one thread
 };
 
 }  // namespace traverse
