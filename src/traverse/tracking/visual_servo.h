@@ -4,15 +4,18 @@
 // the approach at a commanded stand-off. One fixed forward camera, no mast,
 // no stereo.
 //
+//   tracker.Designate(image0, {p1, p2});                       // landmark_tracker.h
 //   SteeringController steer(fx, cx, {.gain = 0.5});
-//   MonocularRange range(lm[0].pixel.x(), lm[1].pixel.x(), d0_m);   // d0: the known initial range
+//   MonocularRange range(p1.x(), p2.x(), d0_m);                // d0_m: the known initial range
 //   ApproachOptions approach{.standoff_m = 1.0};
+//   double d_m = d0_m;
 //   loop:
 //     const std::vector<LandmarkState>& lm = tracker.Update(image, range.Scale(d_m));
-//     std::optional<double> d = range.Range(lm[0], lm[1]);         // nullopt once one is lost
+//     std::optional<double> d = range.Range(lm[0], lm[1]);      // nullopt once one is lost
 //     if (!d || StandoffReached(*d, approach.standoff_m)) stop;
-//     std::optional<double> alpha = steer.Steer(lm);              // turn by alpha [rad], + toward +u
-//     drive NextStep(*d, approach) metres along the new heading;
+//     d_m = *d;
+//     std::optional<double> alpha = steer.Steer(lm);           // turn by alpha [rad], + toward +u
+//     drive NextStep(d_m, approach) metres along the new heading;
 //
 // Conventions. x_i = u_i − cx is a landmark's horizontal offset from the
 // principal point [px], positive to the right of the image centre. The
