@@ -50,15 +50,17 @@ const Frames& TwoFrames() {
           .image;
     };
     Frames f;
-    f.left0 = image(0, 11);
+    const sim::RenderedImage view = sim::Render(baked, s.cameras[0].intrinsics, pose(0, 11), s.lighting,
+                                                sim::FrameRenderOptions(s, 600.0, 11, 0, 2));
+    f.left0 = view.image;
     f.right0 = image(1, 11);
     f.left1 = image(0, 13);
     f.right1 = image(1, 13);
     f.cur_from_prev = pose(0, 13).Inverse() * pose(0, 11);
     const PinholeCamera& k = s.cameras[0].intrinsics;
     f.geometry = {k.fx(), k.fy(), k.cx(), k.cy(), 0.2};
-    const Eigen::Vector3d top = world.placed_rock_surface().RockTop(0);
-    f.target = *k.Project(pose(0, 11).Inverse() * Eigen::Vector3d(top.x(), top.y(), top.z() - 0.03));
+    // Designated as the simulator designates: deepest inside the rock's image.
+    f.target = world.DesignateTarget(k, pose(0, 11), view.depth)->pixel;
     return f;
   }();
   return frames;
