@@ -25,6 +25,11 @@
 //   different octaves do not line up.
 // - Cellular noise: Worley, "A cellular texture basis function" (SIGGRAPH
 //   1996), with one jittered feature point per lattice cell.
+// - Rows of a grid (the baked renderer's tiles): the row functions hash a
+//   lattice cell once for each run of the row's points in it and blend the
+//   run's points in a branch-free loop the compiler vectorises (SSE2, no
+//   FMA: the same operations in the same order), so they give the point
+//   functions' bits.
 //
 // Bounds. Ray casting against a height field built from this noise needs
 // guaranteed bounds on its value, slope and curvature (terrain.h). Unit-
@@ -111,6 +116,13 @@ class Fbm {
   // wavelength below ~footprint are faded out smoothly (their mean is 0), the
   // "clamping" antialiasing of Norton, Rockwood & Skolmoski (SIGGRAPH 1982).
   double FilteredValue(double x, double y, double footprint_m) const;
+  // Value, ValueAndGradient and FilteredValue at the points (x[i], y),
+  // i < n, of a row of a grid, bit for bit: each octave's lattice corners
+  // are hashed once for every run of points in one cell (often the whole row
+  // for the coarse octaves), and the loops over a run's points vectorise.
+  void ValueRow(const double* x, double y, int n, double* value) const;
+  void ValueAndGradientRow(const double* x, double y, int n, double* value, double* dx, double* dy) const;
+  void FilteredValueRow(const double* x, double y, int n, double footprint_m, double* value) const;
 
   // Guaranteed bounds over the whole plane: |value|, |gradient| and the
   // spectral norm of the Hessian.
@@ -133,6 +145,10 @@ class Fbm {
   double value_bound_ = 0.0;
   double slope_bound_ = 0.0;
   double curvature_bound_ = 0.0;
+
+  // The three row functions; footprint_m = 0: unfiltered.
+  template <bool kGradient>
+  void Row(const double* x, double y, int n, double footprint_m, double* value, double* dx, double* dy) const;
 };
 
 // Worley noise: distances (in lattice units) from p to the nearest and
@@ -145,5 +161,10 @@ struct CellularSample {
   uint64_t id = 0;
 };
 CellularSample Cellular(double x, double y, uint64_t seed, double jitter = 0.9);
+// out[i] = Cellular(x[i], y, seed, jitter) for the points of a row, i < n,
+// bit for bit: the 3 × 3 feature points are made once for every run of
+// points in one cell, and the distances of a run's points are computed in a
+// loop that vectorises.
+void CellularRow(const double* x, double y, int n, uint64_t seed, CellularSample* out, double jitter = 0.9);
 
 }  // namespace traverse::sim

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <utility>
 
 #include <fmt/format.h>
@@ -61,6 +62,40 @@ inline double LayerWeight(double scale, double footprint) {
   if (r >= 2.0) return 1.0;
   if (r <= 1.0) return 0.0;
   return Smoothstep(1.0, 2.0, r);
+}
+
+// Cellular "gravel": a random brightness per cell and darker gaps between
+// cells, faded to its mean when the cells are below the footprint. The
+// layers of the fines: cell size [m], contrast (times gravel_contrast) and
+// gap depth.
+struct GravelSpec {
+  double scale, contrast, gap;
+};
+constexpr std::array<GravelSpec, 3> kGravel{{{0.03, 1.6, 0.12}, {0.012, 1.4, 0.12}, {0.004, 1.0, 0.1}}};
+
+inline double GravelMean(double contrast, double gap, double gap_mean) {
+  // E[exp(c v³)] for v uniform on [−1, 1], to second order: 1 + c²/14.
+  return (1.0 + contrast * contrast / 14.0) * (1.0 - gap * (1.0 - gap_mean) / 0.4);
+}
+// Brightness of the grain of cell hash `id`: a cubed uniform, so most grains
+// are near the median and a few much brighter or darker.
+inline double GrainBrightness(uint64_t id, double contrast) {
+  const double v0 = 2.0 * UnitFromHash(id) - 1.0;
+  const double v = v0 * v0 * v0;
+  return std::exp(contrast * v);
+}
+// A layer of weight w > 0 at a point of cellular sample c, in a grain of that brightness.
+inline double GravelBlend(const CellularSample& c, double brightness, double gap, double w, double mean) {
+  const double layer = brightness * (1.0 - gap * (1.0 - Smoothstep(0.0, 0.25, c.f2 - c.f1)));
+  return w * layer + (1.0 - w) * mean;
+}
+inline double GravelLayer(double x, double y, double scale, double contrast, double gap, double gap_mean, uint64_t seed,
+                          double footprint) {
+  const double w = LayerWeight(scale, footprint);
+  const double mean = GravelMean(contrast, gap, gap_mean);
+  if (w <= 0.0) return mean;
+  const CellularSample c = Cellular(x / scale, y / scale, seed);
+  return GravelBlend(c, GrainBrightness(c.id, contrast), gap, w, mean);
 }
 
 // P_m(s) = (1 − s^m)² and its first two derivatives in s.
@@ -209,6 +244,113 @@ struct Terrain::Tile {
   std::array<Bin, kBinsPerTile * kBinsPerTile> bins;
   double z_max = -kInf;
   double x0 = 0.0, y0 = 0.0;
+};
+
+class Terrain::PointNoise {
+ public:
+  explicit PointNoise(const Terrain& t) : t_(t) {}
+  NoiseSample Undulation(double x, double y) const { return t_.undulation_.ValueAndGradient(x, y); }
+  NoiseSample Hummocks(double x, double y) const { return t_.hummocks_.ValueAndGradient(x, y); }
+  NoiseSample Roughness(double x, double y) const { return t_.roughness_.ValueAndGradient(x, y); }
+  double AlbedoLarge(double x, double y) const { return t_.albedo_large_.Value(x, y); }
+  double AlbedoMedium(double x, double y, double fp) const { return t_.albedo_medium_.FilteredValue(x, y, fp); }
+  double AlbedoFine(double x, double y, double fp) const { return t_.albedo_fine_.FilteredValue(x, y, fp); }
+  // Gravel layer `layer` (kGravel) of the fines.
+  double Gravel(int layer, double x, double y, double fp) const {
+    const GravelSpec& g = kGravel[static_cast<size_t>(layer)];
+    return GravelLayer(x, y, g.scale, g.contrast * t_.options_.gravel_contrast, g.gap, t_.gravel_gap_mean_,
+                       StreamSeed(t_.options_.seed, kStreamGravel) + static_cast<uint64_t>(layer), fp);
+  }
+
+ private:
+  const Terrain& t_;
+};
+
+// The noise fields at the samples (x[i], y), i < n, of one row of a grid at
+// footprint fp, computed for the whole row at once (Fbm's row functions,
+// CellularRow) and handed to the model one sample at a time (At).
+class Terrain::RowNoise {
+ public:
+  RowNoise(const Terrain& t, int n, double fp) : t_(t), n_(static_cast<size_t>(n)), fp_(fp) {
+    for (std::vector<double>* f : {&undulation_, &undulation_dx_, &undulation_dy_, &hummocks_, &hummocks_dx_,
+                                   &hummocks_dy_, &roughness_, &roughness_dx_, &roughness_dy_, &albedo_large_,
+                                   &albedo_medium_, &albedo_fine_, &scaled_x_}) {
+      f->resize(n_);
+    }
+    for (std::vector<double>& g : gravel_) g.resize(n_);
+    cells_.resize(n_);
+  }
+
+  void Compute(const double* x, double y) {
+    if (n_ == 0) return;
+    const int n = static_cast<int>(n_);
+    t_.undulation_.ValueAndGradientRow(x, y, n, undulation_.data(), undulation_dx_.data(), undulation_dy_.data());
+    t_.hummocks_.ValueAndGradientRow(x, y, n, hummocks_.data(), hummocks_dx_.data(), hummocks_dy_.data());
+    t_.roughness_.ValueAndGradientRow(x, y, n, roughness_.data(), roughness_dx_.data(), roughness_dy_.data());
+    t_.albedo_large_.ValueRow(x, y, n, albedo_large_.data());
+    t_.albedo_medium_.FilteredValueRow(x, y, n, fp_, albedo_medium_.data());
+    t_.albedo_fine_.FilteredValueRow(x, y, n, fp_, albedo_fine_.data());
+    for (size_t layer = 0; layer < kGravel.size(); ++layer) {
+      // As PointNoise::Gravel.
+      const GravelSpec& spec = kGravel[layer];
+      const double contrast = spec.contrast * t_.options_.gravel_contrast;
+      const double w = LayerWeight(spec.scale, fp_);
+      const double mean = GravelMean(contrast, spec.gap, t_.gravel_gap_mean_);
+      std::vector<double>& out = gravel_[layer];
+      if (w <= 0.0) {
+        std::fill(out.begin(), out.end(), mean);
+        continue;
+      }
+      for (size_t i = 0; i < n_; ++i) scaled_x_[i] = x[i] / spec.scale;
+      CellularRow(scaled_x_.data(), y / spec.scale, n,
+                  StreamSeed(t_.options_.seed, kStreamGravel) + static_cast<uint64_t>(layer), cells_.data());
+      // Neighbouring samples mostly lie in the same grain.
+      uint64_t grain = cells_[0].id;
+      double brightness = GrainBrightness(grain, contrast);
+      for (size_t i = 0; i < n_; ++i) {
+        if (cells_[i].id != grain) {
+          grain = cells_[i].id;
+          brightness = GrainBrightness(grain, contrast);
+        }
+        out[i] = GravelBlend(cells_[i], brightness, spec.gap, w, mean);
+      }
+    }
+  }
+
+  // The fields at sample i of the last row computed, as PointNoise gives
+  // them at that sample's (x, y) and footprint (the arguments, which are
+  // those, are not used).
+  class At {
+   public:
+    At(const RowNoise& row, size_t i) : row_(row), i_(i) {}
+    NoiseSample Undulation(double, double) const {
+      return {row_.undulation_[i_], {row_.undulation_dx_[i_], row_.undulation_dy_[i_]}};
+    }
+    NoiseSample Hummocks(double, double) const {
+      return {row_.hummocks_[i_], {row_.hummocks_dx_[i_], row_.hummocks_dy_[i_]}};
+    }
+    NoiseSample Roughness(double, double) const {
+      return {row_.roughness_[i_], {row_.roughness_dx_[i_], row_.roughness_dy_[i_]}};
+    }
+    double AlbedoLarge(double, double) const { return row_.albedo_large_[i_]; }
+    double AlbedoMedium(double, double, double) const { return row_.albedo_medium_[i_]; }
+    double AlbedoFine(double, double, double) const { return row_.albedo_fine_[i_]; }
+    double Gravel(int layer, double, double, double) const { return row_.gravel_[static_cast<size_t>(layer)][i_]; }
+
+   private:
+    const RowNoise& row_;
+    size_t i_;
+  };
+
+ private:
+  const Terrain& t_;
+  size_t n_;
+  double fp_;
+  std::vector<double> undulation_, undulation_dx_, undulation_dy_, hummocks_, hummocks_dx_, hummocks_dy_, roughness_,
+      roughness_dx_, roughness_dy_, albedo_large_, albedo_medium_, albedo_fine_;
+  std::array<std::vector<double>, kGravel.size()> gravel_;
+  std::vector<double> scaled_x_;
+  std::vector<CellularSample> cells_;
 };
 
 namespace {
@@ -708,7 +850,7 @@ void Terrain::BuildBlockBounds() {
           for (int si = 0; si < kSamples; ++si) {
             const double x = x0_ + bi * kBlockSize + (si + 0.5) * spacing;
             const double y = y0_ + bj * kBlockSize + (sj + 0.5) * spacing;
-            const NoiseSample u = Undulation(x, y);
+            const NoiseSample u = Undulation(x, y, PointNoise(*this));
             u_max = std::max(u_max, u.value + u.gradient.norm() * r + 0.5 * undulation_curvature_ * r * r);
           }
         }
@@ -723,10 +865,11 @@ void Terrain::BuildBlockBounds() {
 // ---------------------------------------------------------------------------
 // Height field.
 
-NoiseSample Terrain::Undulation(double x, double y) const {
+template <typename Noise>
+NoiseSample Terrain::Undulation(double x, double y, const Noise& noise) const {
   if (options_.kind == TerrainKind::kFlat) return {options_.flat_height_m, Eigen::Vector2d::Zero()};
-  NoiseSample u = undulation_.ValueAndGradient(x, y);
-  const NoiseSample h = hummocks_.ValueAndGradient(x, y);
+  NoiseSample u = noise.Undulation(x, y);
+  const NoiseSample h = noise.Hummocks(x, y);
   u.value += h.value;
   u.gradient += h.gradient;
   return u;
@@ -775,8 +918,9 @@ NoiseSample Terrain::TroughField(double x, double y) const {
   return t;
 }
 
-NoiseSample Terrain::Smooth(double x, double y, double* trough_depth) const {
-  NoiseSample s = Undulation(x, y);
+template <typename Noise>
+NoiseSample Terrain::Smooth(double x, double y, const Noise& noise, double* trough_depth) const {
+  NoiseSample s = Undulation(x, y, noise);
   const NoiseSample t = TroughField(x, y);
   s.value -= t.value;
   s.gradient -= t.gradient;
@@ -784,15 +928,16 @@ NoiseSample Terrain::Smooth(double x, double y, double* trough_depth) const {
   return s;
 }
 
-double Terrain::SmoothHeight(double x, double y) const { return Smooth(x, y).value; }
-Eigen::Vector2d Terrain::SmoothGradient(double x, double y) const { return Smooth(x, y).gradient; }
+double Terrain::SmoothHeight(double x, double y) const { return Smooth(x, y, PointNoise(*this)).value; }
+Eigen::Vector2d Terrain::SmoothGradient(double x, double y) const { return Smooth(x, y, PointNoise(*this)).gradient; }
 double Terrain::TroughDepth(double x, double y) const { return TroughField(x, y).value; }
 
+template <typename Noise>
 NoiseSample Terrain::Evaluate(double x, double y, bool troughs, const RockShape* rocks, const uint16_t* indices,
-                              int count, double* trough_depth) const {
+                              int count, const Noise& noise, double* trough_depth) const {
   if (trough_depth != nullptr) *trough_depth = 0.0;
-  NoiseSample s = troughs ? Smooth(x, y, trough_depth) : Undulation(x, y);
-  const NoiseSample n = roughness_.ValueAndGradient(x, y);
+  NoiseSample s = troughs ? Smooth(x, y, noise, trough_depth) : Undulation(x, y, noise);
+  const NoiseSample n = noise.Roughness(x, y);
   s.value += n.value;
   s.gradient += n.gradient;
   for (int k = 0; k < count; ++k) {
@@ -801,14 +946,15 @@ NoiseSample Terrain::Evaluate(double x, double y, bool troughs, const RockShape*
   return s;
 }
 
-NoiseSample Terrain::HeightAndGradient(double x, double y) const { return Sample(x, y, nullptr); }
+NoiseSample Terrain::HeightAndGradient(double x, double y) const { return Sample(x, y, nullptr, PointNoise(*this)); }
 
-NoiseSample Terrain::Sample(double x, double y, GroundDetail* detail) const {
+template <typename Noise>
+NoiseSample Terrain::Sample(double x, double y, GroundDetail* detail, const Noise& noise) const {
   double* trough = detail != nullptr ? &detail->trough : nullptr;
   const int64_t ti = static_cast<int64_t>(std::floor((x - x0_) / kTileSize));
   const int64_t tj = static_cast<int64_t>(std::floor((y - y0_) / kTileSize));
   if (ti < 0 || tj < 0 || ti >= num_tiles_x_ || tj >= num_tiles_y_) {
-    return Evaluate(x, y, true, nullptr, nullptr, 0, trough);
+    return Evaluate(x, y, true, nullptr, nullptr, 0, noise, trough);
   }
   const Tile* tile = GetTile(ti, tj);
   const int bi = std::clamp(static_cast<int>(std::floor((x - tile->x0) / kBinSize)), 0, kBinsPerTile - 1);
@@ -818,7 +964,7 @@ NoiseSample Terrain::Sample(double x, double y, GroundDetail* detail) const {
   // Where no trough reaches the bin, T is exactly 0.
   NoiseSample s = detail == nullptr && cache.terrain == id_ && cache.x == x && cache.y == y
                       ? cache.ground
-                      : Evaluate(x, y, bin.troughs, nullptr, nullptr, 0, trough);
+                      : Evaluate(x, y, bin.troughs, nullptr, nullptr, 0, noise, trough);
   // As in Evaluate: rocks do not overlap, so at most one adds.
   for (uint32_t k = 0; k < bin.count; ++k) {
     const RockShape& r = tile->rocks[tile->bin_rocks[bin.begin + k]];
@@ -1179,11 +1325,11 @@ const Terrain::Tile* Terrain::BuildTile(int64_t ti, int64_t tj) const {
       // Smooth part: the tangent plane of U (as −T <= 0) or of S = U − T at
       // the centre, raised by the curvature term M r²/2 of the Taylor bound
       // over the bin's disc; whichever has the lower maximum.
-      NoiseSample plane = Undulation(cx, cy);
+      NoiseSample plane = Undulation(cx, cy, PointNoise(*this));
       double lift = 0.5 * undulation_curvature_ * r * r;
       double smooth_max = kInf;  // a bound of S over the bin from the samples below
       if (active > 0) {
-        const NoiseSample sm = Smooth(cx, cy);
+        const NoiseSample sm = Smooth(cx, cy, PointNoise(*this));
         const double ms = undulation_curvature_ + trough_curv;
         const double sm_lift = 0.5 * ms * r * r;
         if (sm.value + sm.gradient.norm() * r + sm_lift < plane.value + plane.gradient.norm() * r + lift) {
@@ -1202,7 +1348,7 @@ const Terrain::Tile* Terrain::BuildTile(int64_t ti, int64_t tj) const {
         for (int sj = 0; sj < kSub; ++sj) {
           for (int si = 0; si < kSub; ++si) {
             const double qx = bx0 + (si + 0.5) * side, qy = by0 + (sj + 0.5) * side;
-            const NoiseSample sq = Smooth(qx, qy);
+            const NoiseSample sq = Smooth(qx, qy, PointNoise(*this));
             const double rem = 0.5 * ms * rho * rho;
             const double p = sm.value + sm.gradient.x() * (qx - cx) + sm.gradient.y() * (qy - cy);
             excess = std::max(excess, sq.value - p + (sq.gradient - sm.gradient).norm() * rho + rem);
@@ -1313,7 +1459,7 @@ std::optional<double> Terrain::Cast(const Eigen::Vector3d& origin, const Eigen::
     const auto eval = [&](double t, double* f, double* fp) {
       // Evaluate's arithmetic, with the rock-free part kept for the normal.
       const double x = ox + dx * t, y = oy + dy * t;
-      NoiseSample h = Evaluate(x, y, troughs, nullptr, nullptr, 0);
+      NoiseSample h = Evaluate(x, y, troughs, nullptr, nullptr, 0, PointNoise(*this));
       if constexpr (!kShadow) march_ground = h;
       for (int k = 0; k < count; ++k) {
         if (AddRock(rocks[idx[k]], x, y, &h)) break;
@@ -1589,20 +1735,27 @@ void Terrain::SampleGrid(double x0, double y0, double spacing, int nx, int ny, f
     return;
   }
   const double fp = std::max(spacing, 1e-5);
+  // Both paths below take the noise fields a row at a time.
+  RowNoise noise(*this, nx, fp);
+  std::vector<double> xs(static_cast<size_t>(nx));
+  for (int i = 0; i < nx; ++i) xs[static_cast<size_t>(i)] = x0 + i * spacing;
   if (spacing < 1.0 / 16.0) {
     // As HeightAndGradient and PolygonAlbedo sample by sample, sharing the
     // tile lookup and the trough field between height and albedo.
     for (int j = 0; j < ny; ++j) {
       const double y = y0 + j * spacing;
+      noise.Compute(xs.data(), y);
       for (int i = 0; i < nx; ++i) {
-        const double x = x0 + i * spacing;
+        const double x = xs[static_cast<size_t>(i)];
         const size_t k = static_cast<size_t>(j) * nx + i;
+        const RowNoise::At point_noise(noise, static_cast<size_t>(i));
         GroundDetail d;
-        const NoiseSample s = Sample(x, y, &d);
+        const NoiseSample s = Sample(x, y, &d, point_noise);
         z[k] = static_cast<float>(s.value);
         gx[k] = static_cast<float>(s.gradient.x());
         gy[k] = static_cast<float>(s.gradient.y());
-        albedo[k] = static_cast<float>(std::clamp(PolygonAlbedoWithRock(x, y, fp, d.rock, d.rock_height, d.trough), 0.0, 1.0));
+        albedo[k] = static_cast<float>(
+            std::clamp(PolygonAlbedoWithRock(x, y, fp, d.rock, d.rock_height, point_noise, d.trough), 0.0, 1.0));
       }
     }
     return;
@@ -1631,10 +1784,12 @@ void Terrain::SampleGrid(double x0, double y0, double spacing, int nx, int ny, f
   }
   for (int j = 0; j < ny; ++j) {
     const double y = y0 + j * spacing;
+    noise.Compute(xs.data(), y);
     for (int i = 0; i < nx; ++i) {
-      const double x = x0 + i * spacing;
+      const double x = xs[static_cast<size_t>(i)];
       const size_t k = static_cast<size_t>(j) * nx + i;
-      NoiseSample s = Evaluate(x, y, true, nullptr, nullptr, 0);
+      const RowNoise::At point_noise(noise, static_cast<size_t>(i));
+      NoiseSample s = Evaluate(x, y, true, nullptr, nullptr, 0, point_noise);
       const RockShape* rock = nullptr;
       double rock_height = 0.0;
       for (const uint32_t r : at[k]) {
@@ -1652,7 +1807,8 @@ void Terrain::SampleGrid(double x0, double y0, double spacing, int nx, int ny, f
       z[k] = static_cast<float>(s.value);
       gx[k] = static_cast<float>(s.gradient.x());
       gy[k] = static_cast<float>(s.gradient.y());
-      albedo[k] = static_cast<float>(std::clamp(PolygonAlbedoWithRock(x, y, fp, rock, rock_height), 0.0, 1.0));
+      albedo[k] = static_cast<float>(
+          std::clamp(PolygonAlbedoWithRock(x, y, fp, rock, rock_height, point_noise), 0.0, 1.0));
     }
   }
 }
@@ -1664,53 +1820,31 @@ double Terrain::FilteredAlbedo(double x, double y, double footprint_m) const {
   return options_.kind == TerrainKind::kFlat ? FlatAlbedo(x, y, fp) : PolygonAlbedo(x, y, fp);
 }
 
-namespace {
-
-// One layer of cellular "gravel": a random brightness per cell and darker
-// gaps between cells; faded to its mean when the cells are below the footprint.
-inline double GravelLayer(double x, double y, double scale, double contrast, double gap, double gap_mean, uint64_t seed,
-                          double footprint) {
-  const double w = LayerWeight(scale, footprint);
-  // E[exp(c v³)] for v uniform on [−1, 1], to second order: 1 + c²/14.
-  const double mean = (1.0 + contrast * contrast / 14.0) * (1.0 - gap * (1.0 - gap_mean) / 0.4);
-  if (w <= 0.0) return mean;
-  const CellularSample c = Cellular(x / scale, y / scale, seed);
-  // A cubed uniform: most grains near the median, a few much brighter or darker.
-  const double v0 = 2.0 * UnitFromHash(c.id) - 1.0;
-  const double v = v0 * v0 * v0;
-  const double layer = std::exp(contrast * v) * (1.0 - gap * (1.0 - Smoothstep(0.0, 0.25, c.f2 - c.f1)));
-  return w * layer + (1.0 - w) * mean;
-}
-
-}  // namespace
-
 double Terrain::PolygonAlbedo(double x, double y, double fp) const {
   double rh = 0.0;
   const RockShape* r = RockAt(x, y, &rh);
-  return PolygonAlbedoWithRock(x, y, fp, r, rh);
+  return PolygonAlbedoWithRock(x, y, fp, r, rh, PointNoise(*this));
 }
 
-double Terrain::PolygonAlbedoWithRock(double x, double y, double fp, const RockShape* r, double rh,
+template <typename Noise>
+double Terrain::PolygonAlbedoWithRock(double x, double y, double fp, const RockShape* r, double rh, const Noise& noise,
                                       double trough_depth) const {
   const TerrainOptions& o = options_;
-  const uint64_t gravel_seed = StreamSeed(o.seed, kStreamGravel);
   double a = o.ground_albedo;
-  a *= std::exp(2.0 * o.albedo_variation * albedo_large_.Value(x, y));
-  a *= std::exp(0.8 * albedo_medium_.FilteredValue(x, y, fp));
+  a *= std::exp(2.0 * o.albedo_variation * noise.AlbedoLarge(x, y));
+  a *= std::exp(0.8 * noise.AlbedoMedium(x, y, fp));
   // Darker fines on trough floors.
   if (!edges_.empty()) {
     const double t = std::isnan(trough_depth) ? TroughField(x, y).value : trough_depth;
     const double ref = std::max(0.5 * o.trough_depth_min_m, 0.02);
     a *= 1.0 + (o.trough_albedo_factor - 1.0) * Smoothstep(0.0, ref, t);
   }
-  const double c = o.gravel_contrast;
-  // gap_mean_ is the mean of (1 − 0.4 (1 − smoothstep)); GravelLayer rescales it for other gap depths.
-  a *= GravelLayer(x, y, 0.03, 1.6 * c, 0.12, gravel_gap_mean_, gravel_seed, fp);
-  a *= GravelLayer(x, y, 0.012, 1.4 * c, 0.12, gravel_gap_mean_, gravel_seed + 1, fp);
-  a *= GravelLayer(x, y, 0.004, c, 0.1, gravel_gap_mean_, gravel_seed + 2, fp);
-  a *= 1.0 + 0.25 * albedo_fine_.FilteredValue(x, y, fp);
+  // gap_mean_ is the mean of (1 − 0.4 (1 − smoothstep)); GravelMean rescales it for other gap depths.
+  for (int layer = 0; layer < static_cast<int>(kGravel.size()); ++layer) a *= noise.Gravel(layer, x, y, fp);
+  a *= 1.0 + 0.25 * noise.AlbedoFine(x, y, fp);
   // Rocks.
   if (r != nullptr) {
+    const uint64_t gravel_seed = StreamSeed(o.seed, kStreamGravel);
     const double alpha = Smoothstep(0.0, std::min(0.003, 0.5 * static_cast<double>(r->h)), rh);
     const double ox = UnitFromHash(r->id, 20) * 100.0, oy = UnitFromHash(r->id, 21) * 100.0;
     double ra = r->albedo * std::exp(0.6 * rock_texture_.FilteredValue(x + ox, y + oy, fp));

@@ -211,7 +211,9 @@ class Terrain : public Surface {
   // values); grids coarser than rock_diameter_max_m sample the rock-free
   // ground (every rock is below their texel). Finer grids take each sample's
   // rocks from the ray-casting tiles and evaluate the trough field once for
-  // height and albedo.
+  // height and albedo. Both evaluate the noise fields a row at a time
+  // (Fbm's row functions, CellularRow: the same bits as point by point, at
+  // about half the cost).
   void SampleGrid(double x0, double y0, double spacing, int nx, int ny, float* z, float* gx, float* gy,
                   float* albedo) const override;
   // Every trough segment meeting bounds + margin.
@@ -259,16 +261,25 @@ class Terrain : public Surface {
  private:
   struct Edge;
   struct Bin;
+  // The noise fields the model is made of, evaluated point by point
+  // (PointNoise: the reference, and the ray caster's) or for a whole row of
+  // a grid at once (RowNoise::At, for SampleGrid; the same bits). The
+  // functions below taking `noise` accept either.
+  class PointNoise;
+  class RowNoise;
 
   // Smooth part U − T with gradient, and the trough field alone.
   // U − T; `trough_depth`, if given, receives T.
-  NoiseSample Smooth(double x, double y, double* trough_depth = nullptr) const;
-  NoiseSample Undulation(double x, double y) const;
+  template <typename Noise>
+  NoiseSample Smooth(double x, double y, const Noise& noise, double* trough_depth = nullptr) const;
+  template <typename Noise>
+  NoiseSample Undulation(double x, double y, const Noise& noise) const;
   NoiseSample TroughField(double x, double y) const;
   // Height with gradient given the rocks that may touch (x, y);
   // `trough_depth`, if given, receives T (0 without troughs).
+  template <typename Noise>
   NoiseSample Evaluate(double x, double y, bool troughs, const RockShape* rocks, const uint16_t* indices, int count,
-                       double* trough_depth = nullptr) const;
+                       const Noise& noise, double* trough_depth = nullptr) const;
   // What the albedo needs beside the height: the trough depth T and the rock
   // at the point (null on the ground) with its height above the ground.
   struct GroundDetail {
@@ -278,7 +289,8 @@ class Terrain : public Surface {
   };
   // HeightAndGradient, and with `detail` also GroundDetail (the ground then
   // evaluated afresh: the ray caster's cache does not keep T).
-  NoiseSample Sample(double x, double y, GroundDetail* detail) const;
+  template <typename Noise>
+  NoiseSample Sample(double x, double y, GroundDetail* detail, const Noise& noise) const;
   const Tile* GetTile(int64_t ti, int64_t tj) const;
   const Tile* BuildTile(int64_t ti, int64_t tj) const;
   // Rocks (after thinning) whose bounding circle meets the rectangle.
@@ -296,8 +308,9 @@ class Terrain : public Surface {
   double PolygonAlbedo(double x, double y, double footprint_m) const;
   // With the rock at (x, y) (nullptr if none) and its height there given.
   // `trough_depth`: TroughField(x, y).value when the caller has it, else NaN.
+  template <typename Noise>
   double PolygonAlbedoWithRock(double x, double y, double footprint_m, const RockShape* rock, double rock_height,
-                               double trough_depth = std::numeric_limits<double>::quiet_NaN()) const;
+                               const Noise& noise, double trough_depth = std::numeric_limits<double>::quiet_NaN()) const;
   double FlatAlbedo(double x, double y, double footprint_m) const;
   void BuildPolygons();
   void BuildBlockBounds();

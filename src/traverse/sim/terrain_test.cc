@@ -8,6 +8,7 @@
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <numbers>
 #include <numeric>
@@ -120,6 +121,56 @@ TEST(TerrainNoise, FbmIsDeterministicAndBounded) {
   EXPECT_GT(differ, 4990);
   EXPECT_THROW(Fbm({.wavelength_m = -1.0}, 1), Error);
   EXPECT_THROW(Fbm({.octaves = 0}, 1), Error);
+}
+
+// The bits of a double, so that a comparison also tells −0 from +0.
+uint64_t Bits(double v) { return std::bit_cast<uint64_t>(v); }
+
+// The row functions give the point functions' bits: rows of a grid from
+// runs of many points per lattice cell down to one, longer than the chunk the
+// row functions work in, unordered points, and points at ±0.
+TEST(TerrainNoise, RowFunctionsGiveThePointFunctionsBits) {
+  const Fbm fbm({.wavelength_m = 0.3, .octaves = 5, .lacunarity = 2.1, .gain = 0.55, .amplitude = 0.02}, 5);
+  Rng rng(17);
+  std::vector<std::vector<double>> rows;
+  for (const double spacing : {1e-4, 0.003, 0.05, 0.7, 9.0}) {
+    for (const int n : {1, 33, 150}) {
+      const double x0 = rng.Uniform(-50.0, 50.0);
+      std::vector<double> x(static_cast<size_t>(n));
+      for (int i = 0; i < n; ++i) x[static_cast<size_t>(i)] = x0 + i * spacing;
+      rows.push_back(x);
+    }
+  }
+  std::vector<double> shuffled = rows.back();
+  for (size_t i = shuffled.size() - 1; i > 0; --i) std::swap(shuffled[i], shuffled[rng.UniformIndex(i + 1)]);
+  rows.push_back(shuffled);
+  rows.push_back({-0.0, 0.0, -0.0, -1e-300, 1e-300, -0.0, 0.5, -0.5, -1.0, 1.0});
+  for (const std::vector<double>& x : rows) {
+    const int n = static_cast<int>(x.size());
+    for (const double y : {rng.Uniform(-50.0, 50.0), -0.0, 0.0}) {
+      std::vector<double> value(x.size()), dx(x.size()), dy(x.size()), plain(x.size()), filtered(x.size());
+      fbm.ValueAndGradientRow(x.data(), y, n, value.data(), dx.data(), dy.data());
+      fbm.ValueRow(x.data(), y, n, plain.data());
+      fbm.FilteredValueRow(x.data(), y, n, 0.05, filtered.data());
+      std::vector<CellularSample> cells(x.size()), unjittered(x.size());
+      CellularRow(x.data(), y, n, 99, cells.data());
+      CellularRow(x.data(), y, n, 99, unjittered.data(), 1.0);
+      for (size_t i = 0; i < x.size(); ++i) {
+        const NoiseSample s = fbm.ValueAndGradient(x[i], y);
+        ASSERT_EQ(Bits(value[i]), Bits(s.value)) << x[i] << " " << y;
+        ASSERT_EQ(Bits(dx[i]), Bits(s.gradient.x())) << x[i] << " " << y;
+        ASSERT_EQ(Bits(dy[i]), Bits(s.gradient.y())) << x[i] << " " << y;
+        ASSERT_EQ(Bits(plain[i]), Bits(fbm.Value(x[i], y))) << x[i] << " " << y;
+        ASSERT_EQ(Bits(filtered[i]), Bits(fbm.FilteredValue(x[i], y, 0.05))) << x[i] << " " << y;
+        for (const auto& [row, jitter] : {std::pair{&cells, 0.9}, std::pair{&unjittered, 1.0}}) {
+          const CellularSample c = Cellular(x[i], y, 99, jitter);
+          ASSERT_EQ(Bits((*row)[i].f1), Bits(c.f1)) << x[i] << " " << y;
+          ASSERT_EQ(Bits((*row)[i].f2), Bits(c.f2)) << x[i] << " " << y;
+          ASSERT_EQ((*row)[i].id, c.id) << x[i] << " " << y;
+        }
+      }
+    }
+  }
 }
 
 // ---------------------------------------------------------------------------
@@ -502,6 +553,58 @@ TEST(Terrain, LazyTilesAreThreadSafeAndDeterministic) {
   const_cast<Terrain&>(b).ClearCache();
   EXPECT_EQ(b.CachedTiles(), 0);
   EXPECT_EQ(b.IntersectRay(origins[7], dirs[7], 100.0).value_or(-1.0), one[7]);
+}
+
+// SampleGrid (the noise fields row by row, the grid's rocks) gives the
+// floats of HeightAndGradient and FilteredAlbedo sample by sample, on the
+// baked renderer's spacings 1 mm · 2^L on both sides of 1/16 m, on troughs
+// and rocks, with the default and the rough, bouldery terrain. Grids
+// coarser than the largest rock sample the rock-free ground, so there only
+// the samples no rock reaches are compared.
+TEST(Terrain, SampleGridGivesThePointSamplesFloats) {
+  for (const bool rough : {false, true}) {
+    TerrainOptions o = SmallOptions();
+    if (rough) {
+      ApplyRelief(TerrainRelief::kRough, &o);
+      ApplyRockField(RockField::kBoulders, &o);
+    }
+    const Terrain terrain(o);
+    Rng rng(rough ? 23 : 22);
+    int compared = 0, in_troughs = 0, near_rocks = 0;
+    for (int level = 0; level <= 10; ++level) {
+      const double spacing = 0.001 * std::ldexp(1.0, level);
+      for (int trial = 0; trial < 4; ++trial) {
+        constexpr int nx = 33;
+        const int ny = trial % 2 == 0 ? 9 : 8;  // as the baker's bands
+        const double x0 = rng.Uniform(-15.0, 50.0), y0 = rng.Uniform(-25.0, 20.0);
+        const size_t count = static_cast<size_t>(nx * ny);
+        std::vector<float> z(count), gx(count), gy(count), albedo(count);
+        terrain.SampleGrid(x0, y0, spacing, nx, ny, z.data(), gx.data(), gy.data(), albedo.data());
+        for (int j = 0; j < ny; ++j) {
+          for (int i = 0; i < nx; ++i) {
+            const double x = x0 + i * spacing, y = y0 + j * spacing;
+            const size_t k = static_cast<size_t>(j * nx + i);
+            // RocksNear generates the rocks: asked at every sample only where needed.
+            const bool rock_free = spacing > o.rock_diameter_max_m;
+            const bool rocks = (rock_free || k % 8 == 0) && !terrain.RocksNear(x, y, 0.0).empty();
+            if (rocks && rock_free) continue;
+            const NoiseSample s = terrain.HeightAndGradient(x, y);
+            ASSERT_EQ(z[k], static_cast<float>(s.value)) << spacing << " " << x << " " << y;
+            ASSERT_EQ(gx[k], static_cast<float>(s.gradient.x())) << spacing << " " << x << " " << y;
+            ASSERT_EQ(gy[k], static_cast<float>(s.gradient.y())) << spacing << " " << x << " " << y;
+            ASSERT_EQ(albedo[k], static_cast<float>(std::clamp(terrain.FilteredAlbedo(x, y, spacing), 0.0, 1.0)))
+                << spacing << " " << x << " " << y;
+            ++compared;
+            in_troughs += terrain.TroughDepth(x, y) > 0.0;
+            near_rocks += rocks;
+          }
+        }
+      }
+    }
+    EXPECT_GT(compared, 10000);
+    EXPECT_GT(in_troughs, 1000);
+    EXPECT_GT(near_rocks, 50);
+  }
 }
 
 TEST(Terrain, FlatKindIsFlatWithinAMillimetre) {
