@@ -855,6 +855,7 @@ TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, con
                                static_cast<int>(pyramid_.size()) - 1);
   const cv::Mat& img = pyramid_[static_cast<size_t>(level)];
   Warp wl = WarpToLevel(w, level);
+  const Warp wl_predicted = wl;
 
   // Search radius: the prediction's error bound seen at this range, at
   // least the configured radius [px].
@@ -921,24 +922,49 @@ TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, con
   }
   const bool coarse_ok = s.fallbacks.empty();
 
-  // 3. Affine alignment, largest template first.
-  s.affine_levels = 0;
-  s.affine_ncc = kNaN;
-  for (size_t k = 0; k < templates_.size(); ++k) {
-    Warp trial = wl;
-    double ncc = 0.0;
-    const bool ok = AlignLevel(templates_[k], img, &trial, &ncc);
-    const double shift = (trial.col(2) - wl.col(2)).norm();
-    const double trial_scale = WarpScale(trial);
-    if (ok && ncc >= options_.min_affine_ncc && shift <= options_.max_affine_shift_px &&
-        trial_scale > 0.25 * WarpScale(wl) && trial_scale < 4.0 * WarpScale(wl)) {
-      wl = trial;
-      s.affine_ncc = ncc;
-      ++s.affine_levels;
-    } else {
-      s.fallbacks.push_back(fmt::format("affine level {}", k + 1));
+  // 3. Affine alignment, largest template first, from the coarse peak; and,
+  // where that leaves levels unconfirmed after a coarse match, again from
+  // the prediction (a look-alike peak a few pixels off the target draws the
+  // levels away, which the shift bound then refuses), whichever path
+  // confirms more levels (then: the better final NCC).
+  struct Path {
+    Warp warp;
+    int levels = 0;
+    double ncc = kNaN;
+    std::vector<std::string> failed;
+  };
+  const auto align = [&](const Warp& start) {
+    Path p;
+    p.warp = start;
+    for (size_t k = 0; k < templates_.size(); ++k) {
+      Warp trial = p.warp;
+      double ncc = 0.0;
+      const bool ok = AlignLevel(templates_[k], img, &trial, &ncc);
+      const double shift = (trial.col(2) - p.warp.col(2)).norm();
+      const double trial_scale = WarpScale(trial);
+      if (ok && ncc >= options_.min_affine_ncc && shift <= options_.max_affine_shift_px &&
+          trial_scale > 0.25 * WarpScale(p.warp) && trial_scale < 4.0 * WarpScale(p.warp)) {
+        p.warp = trial;
+        p.ncc = ncc;
+        ++p.levels;
+      } else {
+        p.failed.push_back(fmt::format("affine level {}", k + 1));
+      }
+    }
+    return p;
+  };
+  Path path = align(wl);
+  if (coarse_ok && path.levels < static_cast<int>(templates_.size())) {
+    const Path from_prediction = align(wl_predicted);
+    if (from_prediction.levels > path.levels ||
+        (from_prediction.levels == path.levels && from_prediction.ncc > path.ncc)) {
+      path = from_prediction;
     }
   }
+  wl = path.warp;
+  s.affine_levels = path.levels;
+  s.affine_ncc = path.ncc;
+  s.fallbacks.insert(s.fallbacks.end(), path.failed.begin(), path.failed.end());
   // A coarse peak that no affine level confirms is trusted only near the
   // prediction (within search_radius_px): on rock fields the wide window
   // holds look-alikes.
@@ -958,16 +984,23 @@ TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, con
     const double sc = WarpScale(full);
     const int rl = std::clamp(static_cast<int>(std::floor(std::log2(std::max(sc, 1.0)))), 0,
                               static_cast<int>(std::min(pyramid_.size(), right_pyramid_.size())) - 1);
-    Rigid3d pose = motion_from_orig_;
-    const std::optional<Refined> refined = Refine3d(full.col(2), p_pred.z(), sc, rl, &pose);
-    if (refined && refined->ncc >= options_.refine_min_ncc &&
-        (refined->pixel - full.col(2)).norm() <= options_.refine_max_shift_px * std::ldexp(1.0, rl)) {
-      full.col(2) = refined->pixel;
-      cur_from_orig_ = pose;
-      original_ok = true;
-    } else {
-      s.fallbacks.push_back("3d refinement");
+    // From the image result; failing that, from the prediction, where the
+    // templates locked onto something else (the rock's top edge, close in).
+    const double bound = options_.refine_max_shift_px * std::ldexp(1.0, rl);
+    std::vector<Eigen::Vector2d> starts = {full.col(2)};
+    if ((u_pred - full.col(2)).norm() > 0.25 * bound) starts.push_back(u_pred);
+    bool refined_ok = false;
+    for (const Eigen::Vector2d& start : starts) {
+      Rigid3d pose = motion_from_orig_;
+      const std::optional<Refined> refined = Refine3d(start, p_pred.z(), sc, rl, &pose);
+      if (refined && refined->ncc >= options_.refine_min_ncc && (refined->pixel - start).norm() <= bound) {
+        full.col(2) = refined->pixel;
+        cur_from_orig_ = pose;
+        original_ok = refined_ok = true;
+        break;
+      }
     }
+    if (!refined_ok) s.fallbacks.push_back("3d refinement");
   }
   const Eigen::Vector2d original_pixel = full.col(2);
   // 3b. The recent template: the last image's patch around the last
