@@ -10,6 +10,7 @@
 //   ./bench_tracking
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <memory>
 #include <thread>
 #include <vector>
@@ -24,6 +25,36 @@
 namespace traverse {
 namespace {
 
+// The simulated target approach at 1024x768 over its first `frames` stops:
+// camera poses (true pose, commanded mast angles) and rendered images.
+class ApproachScene {
+ public:
+  explicit ApproachScene(int frames)
+      : scenario_(MakeScenario(frames)), world_(scenario_), baked_(world_.surface()) {}
+  const sim::Scenario& scenario() const { return scenario_; }
+  const sim::SimulatedWorld& world() const { return world_; }
+  Rigid3d Pose(size_t camera, size_t i) const {
+    const sim::ScenarioGeometry& g = world_.geometry();
+    return world_.SiteFromCamera(scenario_.cameras[camera], g.site_from_rover[i].pose, g.mast_azimuth_rad[i],
+                                 g.mast_elevation_rad[i]);
+  }
+  sim::RenderedImage Render(size_t camera, size_t i) const {
+    return sim::Render(baked_, scenario_.cameras[camera].intrinsics, Pose(camera, i), scenario_.lighting,
+                       sim::FrameRenderOptions(scenario_, 600.0, static_cast<int64_t>(i), camera, 2));
+  }
+
+ private:
+  static sim::Scenario MakeScenario(int frames) {
+    sim::ScenarioOverrides o;
+    o.resolution = "1024x768";
+    o.max_frames = frames;
+    return sim::MakeScenario("target-approach", o);
+  }
+  sim::Scenario scenario_;
+  sim::SimulatedWorld world_;
+  sim::BakedSurface baked_;
+};
+
 // Two consecutive mast stereo pairs 8 m from the target and the camera motion between them.
 struct Frames {
   cv::Mat left0, right0, left1, right1;
@@ -34,53 +65,46 @@ struct Frames {
 
 const Frames& TwoFrames() {
   static const Frames frames = [] {
-    sim::ScenarioOverrides o;
-    o.resolution = "1024x768";
-    o.max_frames = 14;
-    const sim::Scenario s = sim::MakeScenario("target-approach", o);
-    const sim::SimulatedWorld world(s);
-    const sim::BakedSurface baked(world.surface());
-    const sim::ScenarioGeometry& g = world.geometry();
-    const auto pose = [&](size_t c, size_t i) {
-      return world.SiteFromCamera(s.cameras[c], g.site_from_rover[i].pose, g.mast_azimuth_rad[i], g.mast_elevation_rad[i]);
-    };
-    const auto image = [&](size_t c, size_t i) {
-      return sim::Render(baked, s.cameras[c].intrinsics, pose(c, i), s.lighting,
-                         sim::FrameRenderOptions(s, 600.0, static_cast<int64_t>(i), c, 2))
-          .image;
-    };
+    const ApproachScene scene(14);
     Frames f;
-    const sim::RenderedImage view = sim::Render(baked, s.cameras[0].intrinsics, pose(0, 11), s.lighting,
-                                                sim::FrameRenderOptions(s, 600.0, 11, 0, 2));
+    const sim::RenderedImage view = scene.Render(0, 11);
     f.left0 = view.image;
-    f.right0 = image(1, 11);
-    f.left1 = image(0, 13);
-    f.right1 = image(1, 13);
-    f.cur_from_prev = pose(0, 13).Inverse() * pose(0, 11);
-    const PinholeCamera& k = s.cameras[0].intrinsics;
+    f.right0 = scene.Render(1, 11).image;
+    f.left1 = scene.Render(0, 13).image;
+    f.right1 = scene.Render(1, 13).image;
+    f.cur_from_prev = scene.Pose(0, 13).Inverse() * scene.Pose(0, 11);
+    const PinholeCamera& k = scene.scenario().cameras[0].intrinsics;
     f.geometry = {k.fx(), k.fy(), k.cx(), k.cy(), 0.2};
     // Designated as the simulator designates: deepest inside the rock's image.
-    f.target = world.DesignateTarget(k, pose(0, 11), view.depth)->pixel;
+    f.target = scene.world().DesignateTarget(k, scene.Pose(0, 11), view.depth)->pixel;
     return f;
   }();
   return frames;
 }
 
+// Argument 1: with the 3D refinement (the default), 0: without. Counter
+// "refined": 1 when the refinement's result was kept.
 void BM_TrackerUpdate(benchmark::State& state) {
   const Frames& f = TwoFrames();
+  TargetTrackerOptions options;
+  options.refine_3d = state.range(0) != 0;
+  bool refined = false;
   for (auto _ : state) {
     state.PauseTiming();
     TargetTracker t = [&] {
-      TargetTracker copy(f.geometry);
+      TargetTracker copy(f.geometry, options);
       copy.Designate(f.left0, f.right0, f.target);
       return copy;
     }();
     state.ResumeTiming();
-    benchmark::DoNotOptimize(t.Update(f.left1, f.right1, f.cur_from_prev));
+    const TargetState s = t.Update(f.left1, f.right1, f.cur_from_prev);
+    refined = options.refine_3d &&
+              std::find(s.fallbacks.begin(), s.fallbacks.end(), "3d refinement") == s.fallbacks.end();
   }
   state.counters["updates_per_s"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["refined"] = refined ? 1.0 : 0.0;
 }
-BENCHMARK(BM_TrackerUpdate)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_TrackerUpdate)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_Designate(benchmark::State& state) {
   const Frames& f = TwoFrames();
@@ -130,28 +154,16 @@ struct LandmarkFrames {
 
 const LandmarkFrames& LandmarkImages() {
   static const LandmarkFrames frames = [] {
-    sim::ScenarioOverrides o;
-    o.resolution = "1024x768";
-    o.max_frames = 62;
-    const sim::Scenario s = sim::MakeScenario("target-approach", o);
-    const sim::SimulatedWorld world(s);
-    const sim::BakedSurface baked(world.surface());
-    const sim::ScenarioGeometry& g = world.geometry();
-    const PinholeCamera& k = s.cameras[0].intrinsics;
-    const auto pose = [&](size_t i) {
-      return world.SiteFromCamera(s.cameras[0], g.site_from_rover[i].pose, g.mast_azimuth_rad[i], g.mast_elevation_rad[i]);
-    };
-    const auto image = [&](size_t i) {
-      return sim::Render(baked, k, pose(i), s.lighting, sim::FrameRenderOptions(s, 600.0, static_cast<int64_t>(i), 0, 2))
-          .image;
-    };
-    const Eigen::Vector3d top = world.placed_rock_surface().RockTop(0);
+    const ApproachScene scene(62);
+    const PinholeCamera& k = scene.scenario().cameras[0].intrinsics;
+    const auto pose = [&](size_t i) { return scene.Pose(0, i); };
+    const Eigen::Vector3d top = scene.world().placed_rock_surface().RockTop(0);
     const Eigen::Vector3d point(top.x(), top.y(), top.z() - 0.03);
     LandmarkFrames f;
-    f.first = image(11);
+    f.first = scene.Render(0, 11).image;
     f.target = *k.Project(pose(11).Inverse() * point);
     for (const size_t i : {13, 61}) {
-      f.later.push_back(image(i));
+      f.later.push_back(scene.Render(0, i).image);
       f.scale.push_back((pose(11).Inverse() * point).z() / (pose(i).Inverse() * point).z());
       f.shift.push_back(*k.Project(pose(i).Inverse() * point) - f.target);
     }
