@@ -27,9 +27,12 @@
 //     matching the original, never the last image, keeps the track from
 //     drifting. A level that does not converge, correlates below
 //     min_affine_ncc or jumps away keeps the previous level's result
-//     (fallback "affine level K"); a coarse peak no level confirms is
-//     trusted only within search_radius_px of the prediction (else fallback
-//     "coarse match unconfirmed": the prediction stands).
+//     (fallback "affine level K"); levels a coarse match leaves
+//     unconfirmed are tried again from the prediction (the path confirming
+//     more levels wins: a look-alike peak a few pixels off draws them away);
+//     a coarse peak no level confirms is trusted only within
+//     search_radius_px of the prediction (else fallback "coarse match
+//     unconfirmed": the prediction stands).
 //  3a. 3D refinement (refine_3d). Stereo triangulates the target's
 //     neighbourhood in this image (on the pyramid level of matching scale,
 //     each point re-matched at full resolution), and the 6-DoF pose between
@@ -43,8 +46,8 @@
 //     stereo grid around it). Unlike an affine map of the image, this
 //     follows a curved face that turns from side-on to seen from above. Not
 //     converged, below refine_min_ncc or more than refine_max_shift_px
-//     (pyramid-level px) from the affine result: that result stands
-//     (fallback "3d refinement").
+//     (pyramid-level px) from its start: again from the prediction, and
+//     failing that the affine result stands (fallback "3d refinement").
 //  4. Stereo verification. The tracked point is matched along its row in
 //     the right image (NCC, sub-pixel) and triangulated; a 3D point farther
 //     from the prediction than its error bound, or no match, keeps the
