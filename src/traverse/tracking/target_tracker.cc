@@ -366,7 +366,7 @@ TargetState TargetTracker::Designate(const cv::Mat& left, const cv::Mat& right, 
     cv::filter2D(original_, original_gy_, CV_32F, kernel.t(), cv::Point(-1, -1), 0.0, cv::BORDER_REPLICATE);
   }
   origin_ = pixel;
-  cur_from_orig_ = motion_from_orig_ = Rigid3d::Identity();
+  motion_from_orig_ = Rigid3d::Identity();
   templates_.clear();
   // Stereo over the whole range of depths.
   const double fb = geometry_.fx_px * geometry_.baseline_m;
@@ -995,7 +995,6 @@ TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, con
       const std::optional<Refined> refined = Refine3d(start, p_pred.z(), sc, rl, &pose);
       if (refined && refined->ncc >= options_.refine_min_ncc && (refined->pixel - start).norm() <= bound) {
         full.col(2) = refined->pixel;
-        cur_from_orig_ = pose;
         original_ok = refined_ok = true;
         break;
       }

@@ -181,9 +181,6 @@ class TargetTracker {
   TargetState Update(const cv::Mat& left, const cv::Mat& right, const Rigid3d& cur_from_prev);
 
   const TargetState& state() const { return state_; }
-  // The designation camera's frame in the camera of the last accepted 3D
-  // refinement (identity before the first).
-  const Rigid3d& current_from_designation() const { return cur_from_orig_; }
   bool designated() const { return !templates_.empty(); }
   const RectifiedGeometry& geometry() const { return geometry_; }
 
@@ -241,8 +238,9 @@ class TargetTracker {
   cv::Mat original_disparity_;
   int original_disparity_half_ = 0;
   Eigen::Vector3d origin_point_ = Eigen::Vector3d::Zero();  // the designated point, designation camera frame
-  Rigid3d cur_from_orig_;                                   // the last accepted 3D refinement's pose
-  Rigid3d motion_from_orig_;  // the chain of motion estimates alone (the refinement's prior)
+  // The designation camera's frame in the current one by the chain of
+  // motion estimates (the 3D refinement's start and rotation prior).
+  Rigid3d motion_from_orig_;
   cv::Mat original_;          // designation image, CV_32F
   cv::Mat previous_;          // the last tracked image, CV_32F
   Eigen::Vector2d previous_pixel_ = Eigen::Vector2d::Zero();
