@@ -64,7 +64,9 @@ int RunTrack(int argc, char** argv) {
     const Dataset dataset = ReadDataset(dataset_dir);
     std::optional<Designation> designation = DatasetDesignation(dataset);
     if (!target.empty()) {
-      designation = Designation{frame >= 0 ? frame : 0, ParsePixel(target)};
+      designation = Designation{};
+      designation->frame = frame >= 0 ? frame : 0;
+      designation->pixel = ParsePixel(target);
     } else if (!designation) {
       throw Error("--target", "", "a pixel U,V (the dataset names no target)");
     } else if (frame >= 0) {
