@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <limits>
 
 #include "traverse/geometry/se3.h"
 #include "traverse/util/error.h"
@@ -137,7 +138,8 @@ void DeadReckoning::Build(const WheelConfig& wheels, const std::vector<WheelSamp
     const Eigen::Quaterniond level = Eigen::Quaterniond::FromTwoVectors(up, *up_in_odom);
     for (size_t k = first; k <= last; ++k) poses[k] = Rigid3d(level * poses[k].rotation, poses[k].translation);
   };
-  std::optional<size_t> standstill;  // first sample of the current standstill
+  constexpr size_t kMoving = std::numeric_limits<size_t>::max();
+  size_t standstill = kMoving;  // first sample of the current standstill
   for (size_t i = 1; i < wheel_samples.size(); ++i) {
     const WheelSample& a = wheel_samples[i - 1];
     const WheelSample& b = wheel_samples[i];
@@ -145,10 +147,10 @@ void DeadReckoning::Build(const WheelConfig& wheels, const std::vector<WheelSamp
     const double ds_right = (b.right_rad - a.right_rad) * wheels.wheel_radius_m;
     const double ds = 0.5 * (ds_left + ds_right);
     const bool still = uses_gyro_ && ds_left == 0.0 && ds_right == 0.0;
-    if (still && !standstill) standstill = i - 1;
-    if (!still && standstill) {
-      end_standstill(*standstill, i - 1);
-      standstill.reset();
+    if (still && standstill == kMoving) standstill = i - 1;
+    if (!still && standstill != kMoving) {
+      end_standstill(standstill, i - 1);
+      standstill = kMoving;
     }
     const Rigid3d pose = poses.back();
     Eigen::Quaterniond dq = Eigen::Quaterniond::Identity();
@@ -163,7 +165,7 @@ void DeadReckoning::Build(const WheelConfig& wheels, const std::vector<WheelSamp
     const Eigen::Quaterniond half = Eigen::Quaterniond::Identity().slerp(0.5, dq);
     poses.emplace_back(pose.rotation * dq, pose.translation + pose.rotation * (half * Eigen::Vector3d(ds, 0, 0)));
   }
-  if (standstill) end_standstill(*standstill, wheel_samples.size() - 1);
+  if (standstill != kMoving) end_standstill(standstill, wheel_samples.size() - 1);
   for (size_t i = 0; i < wheel_samples.size(); ++i) odom_.Add(wheel_samples[i].t, poses[i]);
 }
 
