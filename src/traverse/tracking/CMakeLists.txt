@@ -1,5 +1,6 @@
 traverse_module(tracking
   SRCS
+    designation.cc
     landmark_tracker.cc
     target_tracker.cc
     track_runner.cc

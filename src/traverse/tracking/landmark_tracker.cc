@@ -11,6 +11,7 @@
 #include <fmt/format.h>
 #include <opencv2/imgproc.hpp>
 
+#include "traverse/tracking/designation.h"
 #include "traverse/util/error.h"
 #include "traverse/util/thread_pool.h"
 
@@ -91,35 +92,13 @@ const std::vector<LandmarkState>& LandmarkTracker::Designate(const cv::Mat& imag
   if (image.empty() || image.type() != CV_8UC1) throw Error("LandmarkTracker", "image", "an 8-bit grey image");
   if (pixels.empty()) throw Error("--landmarks", "", "at least one landmark pixel");
   const int size = options_.template_px;
-  const int half = size / 2;
   std::vector<cv::Mat> templates;
   std::vector<LandmarkState> states;
   for (size_t k = 0; k < pixels.size(); ++k) {
     const Eigen::Vector2d& p = pixels[k];
     const std::string field = fmt::format("landmark {}", k + 1);
-    if (!(p.allFinite() && p.x() >= -0.5 && p.y() >= -0.5 && p.x() <= image.cols - 0.5 && p.y() <= image.rows - 0.5)) {
-      throw Error("--landmarks", field,
-                  fmt::format("a pixel inside the {}x{} image, got ({}, {})", image.cols, image.rows, p.x(), p.y()));
-    }
-    // One pixel more than the template's half-size: getRectSubPix
-    // interpolates between the two pixels around a sub-pixel position.
-    if (p.x() - half - 1 < 0 || p.y() - half - 1 < 0 || p.x() + half + 1 > image.cols - 1 ||
-        p.y() + half + 1 > image.rows - 1) {
-      throw Error("--landmarks", field,
-                  fmt::format("a pixel at least {} px inside the image border (the {} px template), got ({}, {})",
-                              half + 1, size, p.x(), p.y()));
-    }
-    cv::Mat patch;
-    cv::getRectSubPix(image, cv::Size(size, size), cv::Point2f(static_cast<float>(p.x()), static_cast<float>(p.y())),
-                      patch, CV_32F);
-    cv::Scalar mean, stddev;
-    cv::meanStdDev(patch, mean, stddev);
-    if (stddev[0] < options_.min_texture_dn) {
-      throw Error("--landmarks", field,
-                  fmt::format("a textured point (the {} px patch at ({:.1f}, {:.1f}) varies by {:.2f} DN, below "
-                              "{} DN: sky, shadow or featureless ground)",
-                              size, p.x(), p.y(), stddev[0], options_.min_texture_dn));
-    }
+    const cv::Mat patch = DesignatedPatch(image, p, size, options_.min_texture_dn,
+                                          {"--landmarks", field, fmt::format("the {} px template", size)});
     templates.push_back(patch);
     LandmarkState s;
     s.pixel = s.designated = p;

@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 #include <opencv2/imgproc.hpp>
 
+#include "traverse/tracking/designation.h"
 #include "traverse/util/error.h"
 
 namespace traverse {
@@ -333,32 +334,8 @@ TargetState TargetTracker::Designate(const cv::Mat& left, const cv::Mat& right, 
   if (left.empty() || right.empty() || left.type() != CV_8UC1 || right.size() != left.size()) {
     throw Error("TargetTracker", "images", "a pair of 8-bit grey images of the same size");
   }
-  const int half = options_.template_sizes_px.front() / 2;
-  if (!(pixel.allFinite() && pixel.x() >= -0.5 && pixel.y() >= -0.5 && pixel.x() <= left.cols - 0.5 &&
-        pixel.y() <= left.rows - 0.5)) {
-    throw Error("--target", "", fmt::format("a pixel inside the {}x{} image, got ({}, {})", left.cols, left.rows,
-                                            pixel.x(), pixel.y()));
-  }
-  if (pixel.x() - half - 1 < 0 || pixel.y() - half - 1 < 0 || pixel.x() + half + 1 > left.cols - 1 ||
-      pixel.y() + half + 1 > left.rows - 1) {
-    throw Error("--target", "",
-                fmt::format("a pixel at least {} px inside the image border (the largest template), got ({}, {})",
-                            half + 1, pixel.x(), pixel.y()));
-  }
-  {
-    const int size = options_.template_sizes_px.front();
-    cv::Mat patch;
-    cv::getRectSubPix(left, cv::Size(size, size), cv::Point2f(static_cast<float>(pixel.x()), static_cast<float>(pixel.y())),
-                      patch, CV_32F);
-    cv::Scalar mean, stddev;
-    cv::meanStdDev(patch, mean, stddev);
-    if (stddev[0] < options_.min_texture_dn) {
-      throw Error("--target", "",
-                  fmt::format("a textured point (the {} px patch at ({:.1f}, {:.1f}) varies by {:.2f} DN, below "
-                              "{} DN: sky, shadow or featureless ground)",
-                              size, pixel.x(), pixel.y(), stddev[0], options_.min_texture_dn));
-    }
-  }
+  DesignatedPatch(left, pixel, options_.template_sizes_px.front(), options_.min_texture_dn,
+                  {"--target", "", "the largest template"});
   left.convertTo(original_, CV_32F);
   {
     const cv::Mat kernel = (cv::Mat_<float>(1, 3) << -0.5f, 0.0f, 0.5f);
