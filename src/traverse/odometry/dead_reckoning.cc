@@ -13,7 +13,7 @@ namespace {
 
 // The IMU in the rover frame: angular velocity integrated over [t0, t1] by
 // the trapezoid rule on linearly interpolated rates, less a bias; and the
-// mean rates and specific forces over an interval.
+// sums of the rates and specific forces over an interval.
 class GyroIntegrator {
  public:
   GyroIntegrator(const ImuConfig& config, const std::vector<ImuSample>& samples)

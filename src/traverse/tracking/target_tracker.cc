@@ -17,6 +17,11 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
+// The 3D refinement's stereo (and the designation image's disparities it
+// tests visibility against): small windows, so a pixel's match is its own
+// neighbourhood's, at this minimum NCC.
+constexpr int kRefineStereoWindowPx = 7;
+constexpr double kRefineStereoMinNcc = 0.7;
 using Warp = Eigen::Matrix<double, 2, 3>;  // y = A x + b: [A | b]
 
 void Require(bool ok, const char* field, const std::string& expectation) {
@@ -370,7 +375,8 @@ TargetState TargetTracker::Designate(const cv::Mat& left, const cv::Mat& right, 
     for (int j = 0; j < side; ++j) {
       for (int i = 0; i < side; ++i) {
         const Eigen::Vector2d q(pixel.x() + i - original_disparity_half_, pixel.y() + j - original_disparity_half_);
-        const std::optional<double> d = MatchAlongRow(left, right, q, 0.5 * d0, 2.0 * d0, 7, 0.7, nullptr);
+        const std::optional<double> d = MatchAlongRow(left, right, q, 0.5 * d0, 2.0 * d0, kRefineStereoWindowPx,
+                                                      kRefineStereoMinNcc, nullptr);
         original_disparity_.at<float>(j, i) = d ? static_cast<float>(*d) : std::numeric_limits<float>::quiet_NaN();
       }
     }
@@ -451,7 +457,8 @@ bool TargetTracker::AlignLevel(const Template& t, const cv::Mat& image, Warp* wa
 }
 
 std::optional<TargetTracker::Refined> TargetTracker::Refine3d(const Eigen::Vector2d& pixel, double range_m,
-                                                              double scale, int level, Rigid3d* cur_from_orig) const {
+                                                              double scale, int level,
+                                                              const Rigid3d& motion_from_orig) const {
   const cv::Mat& img = pyramid_[static_cast<size_t>(level)];
   const cv::Mat& rimg = right_pyramid_[static_cast<size_t>(level)];
   const double sl = std::ldexp(1.0, level);
@@ -475,14 +482,13 @@ std::optional<TargetTracker::Refined> TargetTracker::Refine3d(const Eigen::Vecto
     double v;           // intensity here
   };
   std::vector<Point> points;
-  constexpr int kWindowPx = 7;
-  constexpr double kMinNcc = 0.7;
   for (int j = -half; j <= half; j += step) {
     for (int i = -half; i <= half; i += step) {
       const int x = cx + i, y = cy + j;
       if (x < 0 || y < 0 || x >= img.cols || y >= img.rows) continue;
       const std::optional<double> d =
-          MatchAlongRow(img, rimg, Eigen::Vector2d(x, y), d_target / 1.6, d_target * 1.6, kWindowPx, kMinNcc, nullptr);
+          MatchAlongRow(img, rimg, Eigen::Vector2d(x, y), d_target / 1.6, d_target * 1.6,
+                        kRefineStereoWindowPx, kRefineStereoMinNcc, nullptr);
       if (!d) continue;
       const double z = fb / *d;
       points.push_back({Eigen::Vector3d((x - cu) * z / fx, (y - cv) * z / fy, z), img.at<float>(y, x)});
@@ -535,12 +541,13 @@ std::optional<TargetTracker::Refined> TargetTracker::Refine3d(const Eigen::Vecto
   // estimate's rotation, and the translation that puts the designated point
   // where the affine result and this stereo see it (the chain of motion
   // estimates drifts by decimetres; the target's own position does not).
+  Rigid3d cur_from_orig = motion_from_orig;
   {
     const double z = centre_depth();
     const Eigen::Vector3d p1((pixel.x() - cu0) * z / fx0, (pixel.y() - cv0) * z / fy0, z);
-    cur_from_orig->translation = p1 - cur_from_orig->rotation * origin_point_;
+    cur_from_orig.translation = p1 - cur_from_orig.rotation * origin_point_;
   }
-  Rigid3d orig_from_cur = cur_from_orig->Inverse();
+  Rigid3d orig_from_cur = cur_from_orig.Inverse();
   const Eigen::Quaterniond rotation_prior = orig_from_cur.rotation;
   const double reach = original_disparity_half_;  // original px from the designated pixel
   constexpr double kOcclusionPx = 0.75;           // disparity [px of the original]
@@ -787,7 +794,6 @@ std::optional<TargetTracker::Refined> TargetTracker::Refine3d(const Eigen::Vecto
   }
   if (!solved) return std::nullopt;
   out.pixel = estimate;
-  *cur_from_orig = orig_from_cur.Inverse();
   return out;
 }
 
@@ -968,8 +974,7 @@ TargetState TargetTracker::Update(const cv::Mat& left, const cv::Mat& right, con
     if ((u_pred - full.col(2)).norm() > 0.25 * bound) starts.push_back(u_pred);
     bool refined_ok = false;
     for (const Eigen::Vector2d& start : starts) {
-      Rigid3d pose = motion_from_orig_;
-      const std::optional<Refined> refined = Refine3d(start, p_pred.z(), sc, rl, &pose);
+      const std::optional<Refined> refined = Refine3d(start, p_pred.z(), sc, rl, motion_from_orig_);
       if (refined && refined->ncc >= options_.refine_min_ncc && (refined->pixel - start).norm() <= bound) {
         full.col(2) = refined->pixel;
         original_ok = refined_ok = true;

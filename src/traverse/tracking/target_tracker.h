@@ -212,16 +212,16 @@ class TargetTracker {
   bool AlignLevel(const Template& t, const cv::Mat& image, Eigen::Matrix<double, 2, 3>* warp, double* ncc) const;
   // The 3D refinement of `pixel` (full resolution) on pyramid level `level`
   // (`range_m`: the predicted range; `scale`: image px per original px at
-  // the target). `cur_from_orig` (in: the motion estimate, whose rotation
-  // is the prior; out: the aligned pose) maps the designation camera's
-  // frame into this one. Nothing when too few points triangulate or the
-  // alignment does not converge.
+  // the target; `motion_from_orig`: the motion estimate from the
+  // designation camera's frame into this one, whose rotation is the prior).
+  // Nothing when too few points triangulate or the alignment does not
+  // converge.
   struct Refined {
     Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
     double ncc = 0.0;  // of the aligned intensities, robust weights
   };
   std::optional<Refined> Refine3d(const Eigen::Vector2d& pixel, double range_m, double scale, int level,
-                                  Rigid3d* cur_from_orig) const;
+                                  const Rigid3d& motion_from_orig) const;
   double PredictionBound(const Eigen::Vector3d& p) const;
 
   RectifiedGeometry geometry_;
